@@ -1,0 +1,32 @@
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from pathlib import Path
+
+import pytest
+
+from b2m.config import CollectDemosConfig, CollectExploreConfig
+from b2m.data.collect import collect_demos, collect_explore
+
+
+@pytest.fixture(scope="session")
+def tiny_demos(tmp_path_factory) -> Path:
+    """A small pick-and-drop dataset shared by the tests (read-only)."""
+    out = tmp_path_factory.mktemp("data") / "pick.hdf5"
+    collect_demos(CollectDemosConfig(task="pick-and-drop", episodes=6, seed=0, out=out))
+    return out
+
+
+@pytest.fixture(scope="session")
+def tiny_push(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("data") / "push.hdf5"
+    collect_demos(CollectDemosConfig(task="push", episodes=4, seed=0, out=out))
+    return out
+
+
+@pytest.fixture(scope="session")
+def tiny_explore(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("data") / "explore.hdf5"
+    collect_explore(CollectExploreConfig(episodes=3, steps_per_episode=120, seed=0, out=out))
+    return out

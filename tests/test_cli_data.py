@@ -1,0 +1,81 @@
+import json
+
+import pytest
+
+from b2m.cli import main
+from b2m.data import open_dataset
+
+
+def test_tasks_lists_spaces(capsys):
+    assert main(["tasks"]) == 0
+    out = capsys.readouterr().out
+    assert "pick-and-drop" in out and "push" in out and "Box(0, 255, (64, 64, 3), uint8)" in out
+
+
+def test_collect_inspect_and_refuse_overwrite(tmp_path, capsys):
+    out = tmp_path / "push.hdf5"
+    assert main(["collect", "demos", "--task", "push", "--episodes", "2", "--seed", "1", "--out", str(out)]) == 0
+    with open_dataset(out) as ds:
+        assert ds.task == "push" and len(ds.episodes) == 2
+    assert "failed ones left out" in capsys.readouterr().out
+    before = out.read_bytes()
+    assert main(["collect", "demos", "--task", "push", "--episodes", "2", "--out", str(out)]) == 2
+    assert "--overwrite" in capsys.readouterr().err
+    assert out.read_bytes() == before  # nothing lost
+    assert not list(tmp_path.glob("*.tmp"))
+    assert main(["inspect", str(out)]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["episodes"] == 2 and summary["image_size"] == [64, 64, 3]
+    assert (tmp_path / "push_sheet.png").stat().st_size > 0
+    assert (tmp_path / "push_episode.gif").stat().st_size > 0
+
+
+def test_collect_explore(tmp_path):
+    out = tmp_path / "explore.hdf5"
+    assert main(["collect", "explore", "--episodes", "2", "--steps-per-episode", "20", "--out", str(out)]) == 0
+    with open_dataset(out) as ds:
+        assert [ds.lengths[n] for n in ds.episodes] == [20, 20]
+        assert len(ds.valid) == 1
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["collect", "demos", "--task", "stack"], "unknown task 'stack'"),
+        (["collect", "demos", "--image-size", "50"], "--image-size must be one of"),
+        (["inspect", "/nonexistent/file.hdf5"], "no such file"),
+        (["frobnicate"], "unknown command"),
+    ],
+)
+def test_bad_inputs_get_one_line_errors(argv, message, capsys):
+    with pytest.raises(SystemExit) if argv[0] == "collect" else _nullcontext():
+        rc = main(argv)
+        assert rc == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+def test_interrupted_collect_leaves_no_file(tmp_path, monkeypatch):
+    import b2m.data.collect as collect
+
+    calls = {"n": 0}
+    real = collect.record_episode
+
+    def boom(*a, **k):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt
+        return real(*a, **k)
+
+    monkeypatch.setattr(collect, "record_episode", boom)
+    out = tmp_path / "x.hdf5"
+    assert main(["collect", "demos", "--episodes", "3", "--out", str(out)]) == 130
+    assert not out.exists() and not list(tmp_path.iterdir())
+
+
+class _nullcontext:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False

@@ -1,0 +1,52 @@
+import numpy as np
+import pytest
+
+from b2m.data.collect import record_episode
+from b2m.envs import make_env
+from b2m.experts import ExploreExpert, TeleopNoise, TeleopNoiseConfig, make_expert
+
+
+@pytest.mark.parametrize("task", ["pick-and-drop", "push"])
+def test_demonstrators_succeed(task):
+    env = make_env(task)
+    wins = 0
+    for seed in range(4):
+        _, info = record_episode(env, make_expert(task, seed=seed), seed)
+        wins += info["success"]
+    assert wins >= 3
+
+
+def test_recorded_actions_equal_what_env_received():
+    env = make_env("pick-and-drop")
+    received = []
+    step = env.step
+
+    def spy(action):
+        received.append(np.array(action, np.float32))
+        return step(action)
+
+    env.step = spy
+    ep, _ = record_episode(env, make_expert("pick-and-drop", seed=5), 5)
+    assert np.array_equal(ep["actions"], np.stack(received))
+
+
+def test_teleop_noise_is_seeded_and_imperfect():
+    cfg = TeleopNoiseConfig(hesitation_prob=0.2)
+    a = TeleopNoise(cfg, np.random.default_rng(1))
+    b = TeleopNoise(cfg, np.random.default_rng(1))
+    cmd = np.array([0.01, -0.01, 0.0])
+    xa = np.stack([a(cmd) for _ in range(50)])
+    xb = np.stack([b(cmd) for _ in range(50)])
+    assert np.array_equal(xa, xb)
+    assert not np.allclose(xa, cmd)  # noise changes the command
+    assert np.any(np.all(xa == 0, axis=1))  # hesitations and the dead zone give zeros
+    off = TeleopNoise(TeleopNoiseConfig.off(), np.random.default_rng(1))
+    assert np.allclose(off(cmd), cmd)
+
+
+def test_explore_moves_gripper_and_toggles():
+    env = make_env("pick-and-drop", max_episode_steps=150, terminate_on_success=False)
+    ep, _ = record_episode(env, ExploreExpert(seed=0), 0)
+    assert len(ep["actions"]) == 150
+    assert np.allclose(ep["states/ee_pos"][0], env.reset(seed=0)[1]["ee_pos"])  # home pose
+    assert len(np.unique(ep["actions"][:, 3])) == 2  # opens and closes
