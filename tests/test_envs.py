@@ -92,7 +92,7 @@ def test_velocity_lag_and_workspace():
         _, info0 = env.reset(seed=0)
         _, _, _, _, info = env.step(np.array([MAX_STEP, 0, 0, 0], np.float32))
         moves.append(info["ee_pos"][0] - info0["ee_pos"][0])
-    assert moves[0] < 0.8 * MAX_STEP  # the lagged arm makes less than the commanded displacement
+    assert moves[0] < 0.95 * MAX_STEP  # the lagged arm makes less than the commanded displacement
     assert moves[1] > moves[0]
     env = lagged
     env.reset(seed=0)

@@ -5,3 +5,13 @@ An implementation of "Back to the Manifold: Recovering from Out-of-Distribution 
 """
 
 __version__ = "0.1.0"
+
+
+def load_policy(run_dir, encoder=None, density=None, **kwargs):
+    """Load a BC run as a policy; with ``encoder`` and ``density`` runs, BC+recovery.
+
+    See :func:`b2m.recovery.load_policy`.
+    """
+    from b2m.recovery import load_policy as _load
+
+    return _load(run_dir, encoder=encoder, density=density, **kwargs)

@@ -57,7 +57,7 @@ class CollectDemosConfig:
     """Keep failed demonstrations (by default they are left out and counted)."""
     image_size: int = 64
     """Camera image side in pixels (64, 96 or 128)."""
-    lag_tau: float = 0.15
+    lag_tau: float = 0.05
     """Velocity-lag time constant of the arm in seconds (0 disables)."""
     valid_fraction: float = 0.2
     """Fraction of episodes put in mask/valid."""
@@ -93,7 +93,7 @@ class CollectExploreConfig:
     """Replace `out` if it exists."""
     image_size: int = 64
     """Camera image side in pixels (64, 96 or 128)."""
-    lag_tau: float = 0.15
+    lag_tau: float = 0.05
     """Velocity-lag time constant of the arm in seconds (0 disables)."""
     object_prob: float = 0.3
     """Probability that a waypoint goes down to the object, to touch and move it."""
@@ -125,3 +125,161 @@ class InspectConfig:
 
 
 TASK_NAMES = tuple(TASKS)
+
+
+def _check_train(steps: int, batch_size: int, lr: float, eval_every: int) -> None:
+    if steps < 1:
+        raise ValueError(f"--steps must be >= 1, got {steps}")
+    if batch_size < 1:
+        raise ValueError(f"--batch-size must be >= 1, got {batch_size}")
+    if not lr > 0:
+        raise ValueError(f"--lr must be > 0, got {lr}")
+    if eval_every < 1:
+        raise ValueError(f"--eval-every must be >= 1, got {eval_every}")
+
+
+@dataclass(frozen=True)
+class TrainEncoderConfig:
+    """Train the equivariant encoder E on task-agnostic exploration data."""
+
+    data: Path = Path("data/explore.hdf5")
+    """Exploration dataset (from `b2m collect explore`)."""
+    out: Path = Path("runs/encoder")
+    """Run folder."""
+    steps: int = 4000
+    """Optimiser steps."""
+    batch_size: int = 64
+    """Transition pairs per step (the paper: 64)."""
+    lr: float = 1e-3
+    """Adam learning rate (the paper: 1e-3)."""
+    max_horizon: int = 3
+    """T is drawn uniformly from {1, ..., max_horizon} (the paper: 3)."""
+    anchor_weight: float = 1.0
+    """Weight of the anchor term mean ||E(o_0)||^2."""
+    eval_every: int = 250
+    """Evaluate on the valid episodes (and keep the best) every this many steps."""
+    seed: int = 0
+    """Seed of initialisation and batch sampling."""
+    resume: bool = False
+    """Continue the run in `out` from its last evaluation."""
+    overwrite: bool = False
+    """Replace an existing run in `out`."""
+    diagnose_data: tuple[Path, ...] = ()
+    """Demonstration datasets on which to measure the latent error after training (task-agnosticism)."""
+
+    def __post_init__(self) -> None:
+        _check_train(self.steps, self.batch_size, self.lr, self.eval_every)
+        if self.max_horizon < 1:
+            raise ValueError(f"--max-horizon must be >= 1, got {self.max_horizon}")
+        if self.anchor_weight < 0:
+            raise ValueError(f"--anchor-weight must be >= 0, got {self.anchor_weight}")
+
+
+@dataclass(frozen=True)
+class TrainPolicyConfig:
+    """Train the behaviour-cloning policy on demonstrations."""
+
+    data: Path = Path("data/pick-and-drop.hdf5")
+    """Demonstration dataset (from `b2m collect demos`)."""
+    out: Path = Path("runs/bc-pick-and-drop")
+    """Run folder."""
+    backbone: str = "cnn"
+    """'cnn' (small CNN, the default: see the README) or 'resnet18' (the paper's, from scratch)."""
+    pretrained: Path | None = None
+    """Optional local torchvision resnet18 weights (.safetensors) for --backbone resnet18."""
+    shift_actions: int = 0
+    """Pair each image with the action this many steps later (the paper's shifted-actions run: 1)."""
+    use_gripper: bool = True
+    """Feed the gripper state to the policy."""
+    steps: int = 3000
+    """Optimiser steps."""
+    batch_size: int = 64
+    """Samples per step."""
+    lr: float = 3e-4
+    """Adam learning rate."""
+    xyz_weight: float = 1.0
+    """Weight of the MSE on normalised xyz."""
+    gripper_weight: float = 0.1
+    """Weight of the gripper loss."""
+    gripper_loss: str = "bce"
+    """'bce' or 'mse' on the gripper bit."""
+    augment_shift: int = 0
+    """Random-shift augmentation in pixels (0 = none, as in the paper)."""
+    eval_every: int = 250
+    """Evaluate on the valid episodes (and keep the best) every this many steps."""
+    seed: int = 0
+    """Seed of initialisation and batch sampling."""
+    resume: bool = False
+    """Continue the run in `out` from its last evaluation."""
+    overwrite: bool = False
+    """Replace an existing run in `out`."""
+
+    def __post_init__(self) -> None:
+        _check_train(self.steps, self.batch_size, self.lr, self.eval_every)
+        if self.backbone not in ("cnn", "resnet18"):
+            raise ValueError(f"--backbone must be 'cnn' or 'resnet18', got {self.backbone!r}")
+        if self.pretrained is not None and self.backbone != "resnet18":
+            raise ValueError("--pretrained applies only to --backbone resnet18")
+        if self.shift_actions < 0:
+            raise ValueError(f"--shift-actions must be >= 0, got {self.shift_actions}")
+        if self.gripper_loss not in ("bce", "mse"):
+            raise ValueError(f"--gripper-loss must be 'bce' or 'mse', got {self.gripper_loss!r}")
+        if self.augment_shift < 0:
+            raise ValueError(f"--augment-shift must be >= 0, got {self.augment_shift}")
+
+
+@dataclass(frozen=True)
+class TrainDensityConfig:
+    """Train the conditional MDN density rho(z | o_0, g) on demonstrations, with E frozen."""
+
+    data: Path = Path("data/pick-and-drop.hdf5")
+    """Demonstration dataset."""
+    encoder: Path = Path("runs/encoder")
+    """Run folder of the trained encoder (kept frozen)."""
+    out: Path = Path("runs/density-pick-and-drop")
+    """Run folder."""
+    steps: int = 3000
+    """Optimiser steps."""
+    batch_size: int = 64
+    """Samples per step (the authors: 64)."""
+    lr: float = 5e-4
+    """Adam learning rate (the authors: 1e-4; see the README)."""
+    n_components: int = 10
+    """Mixture components (the paper: 10)."""
+    recon_weight: float = 1.0
+    """Weight of the o_0 reconstruction loss; 0 drops the decoder."""
+    var_floor: float = 1e-3
+    """Floor on each component variance (normalised latent units)."""
+    calibration_quantile: float = 0.05
+    """eps is calibrated as this quantile of log rho over held-out demonstration latents."""
+    eval_every: int = 250
+    """Evaluate the valid NLL (and keep the best) every this many steps."""
+    seed: int = 0
+    """Seed of initialisation and batch sampling."""
+    resume: bool = False
+    """Continue the run in `out` from its last evaluation."""
+    overwrite: bool = False
+    """Replace an existing run in `out`."""
+
+    def __post_init__(self) -> None:
+        _check_train(self.steps, self.batch_size, self.lr, self.eval_every)
+        if self.n_components < 1:
+            raise ValueError(f"--n-components must be >= 1, got {self.n_components}")
+        if self.recon_weight < 0:
+            raise ValueError(f"--recon-weight must be >= 0, got {self.recon_weight}")
+        if not 0 < self.calibration_quantile < 1:
+            raise ValueError(f"--calibration-quantile must be in (0, 1), got {self.calibration_quantile}")
+        if not self.var_floor > 0:
+            raise ValueError(f"--var-floor must be > 0, got {self.var_floor}")
+
+
+@dataclass(frozen=True)
+class DiagnoseEncoderConfig:
+    """Measure a trained encoder: equivariance residual, latent error vs ground truth, latent map."""
+
+    run: tyro.conf.Positional[Path]
+    """Run folder of the encoder."""
+    data: tuple[Path, ...] = (Path("data/explore.hdf5"),)
+    """Datasets to measure on: explore data (its valid episodes) and/or demonstrations (all episodes)."""
+    out: Path | None = None
+    """Where to write diagnostics.json and the plot (default: the run folder)."""

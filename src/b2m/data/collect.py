@@ -48,11 +48,11 @@ def _episode_attrs(task: str, seed: int, info: dict[str, Any]) -> dict[str, Any]
 
 
 def _collect(
-    out, task: str, env_kwargs: dict[str, Any], n_episodes: int, seed: int, make: Callable[[int], Expert],
+    out, kind: str, task: str, env_kwargs: dict[str, Any], n_episodes: int, seed: int, make: Callable[[int], Expert],
     overwrite: bool, keep_failures: bool, valid_fraction: float, desc: str, max_attempts: int,
 ) -> dict[str, Any]:
     env = make_env(task, **env_kwargs)
-    writer = DatasetWriter(out, {"task": task, "env_kwargs": env_kwargs}, overwrite=overwrite)
+    writer = DatasetWriter(out, {"task": task, "kind": kind, "env_kwargs": env_kwargs}, overwrite=overwrite)
     kept = dropped = attempts = 0
     try:
         with tqdm(total=n_episodes, desc=desc, unit="ep") as bar:
@@ -84,7 +84,7 @@ def _collect(
 def collect_demos(cfg) -> dict[str, Any]:
     """``b2m collect demos``: ``cfg`` is a :class:`b2m.config.CollectDemosConfig`."""
     return _collect(
-        cfg.out, cfg.task, cfg.env_kwargs(), cfg.episodes, cfg.seed,
+        cfg.out, "demos", cfg.task, cfg.env_kwargs(), cfg.episodes, cfg.seed,
         lambda s: make_expert(cfg.task, noise=cfg.noise, seed=s),
         cfg.overwrite, cfg.keep_failures, cfg.valid_fraction, f"collect {cfg.task}", 3 * cfg.episodes + 10,
     )
@@ -94,7 +94,7 @@ def collect_explore(cfg) -> dict[str, Any]:
     """``b2m collect explore``: ``cfg`` is a :class:`b2m.config.CollectExploreConfig`."""
     kwargs = {**cfg.env_kwargs(), "max_episode_steps": cfg.steps_per_episode, "terminate_on_success": False}
     return _collect(
-        cfg.out, "pick-and-drop", kwargs, cfg.episodes, cfg.seed,
+        cfg.out, "explore", "pick-and-drop", kwargs, cfg.episodes, cfg.seed,
         lambda s: ExploreExpert(seed=s, object_prob=cfg.object_prob),
         cfg.overwrite, True, cfg.valid_fraction, "collect explore", cfg.episodes,
     )

@@ -146,6 +146,11 @@ class Dataset:
         return self.env_args["task"]
 
     @property
+    def kind(self) -> str:
+        """'demos' (task demonstrations) or 'explore' (task-agnostic data D')."""
+        return self.env_args.get("kind", "demos")
+
+    @property
     def env_kwargs(self) -> dict[str, Any]:
         return dict(self.env_args.get("env_kwargs", {}))
 

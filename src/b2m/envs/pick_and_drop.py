@@ -21,7 +21,7 @@ class PickAndDropEnv(TabletopEnv):
     ``[dx, dy, dz]`` is the commanded tip displacement for this 0.1 s step in metres
     (at most 2.5 cm per axis per step; larger commands are clipped); ``gripper >= 0.5``
     closes the gripper. The tip follows commands through a first-order velocity lag
-    (``lag_tau``, 0.15 s by default) and stays inside the workspace box
+    (``lag_tau``, 0.05 s by default) and stays inside the workspace box
     x in [-0.24, 0.24], y in [-0.15, 0.15], z in [0.008, 0.18] m.
 
     **Observation space** ``Dict(image=Box(0, 255, (H, W, 3), uint8), gripper=Box(0, 1, (1,), float32))``:

@@ -32,7 +32,11 @@ FINGER_OPEN = 0.028  # finger joint travel when open (m)
 
 
 def _bin_walls(n: int = 12) -> str:
-    """A ring of boxes: MuJoCo has no hollow cylinder primitive."""
+    """A ring of boxes: MuJoCo has no hollow cylinder primitive.
+
+    Collision bits: the bin collides with the object (bit 4) but not with the gripper, so the
+    arm never snags on the rim; the real arm's operator steered clear of it.
+    """
     wall_t = 0.005
     r = BIN_INNER_RADIUS + wall_t
     half_len = r * math.tan(math.pi / n) + 0.002
@@ -42,7 +46,7 @@ def _bin_walls(n: int = 12) -> str:
         x, y = r * math.cos(a), r * math.sin(a)
         geoms.append(
             f'<geom type="box" size="{wall_t} {half_len:.4f} {BIN_HEIGHT / 2}" '
-            f'pos="{x:.4f} {y:.4f} {BIN_HEIGHT / 2}" euler="0 0 {a:.4f}" material="bin"/>'
+            f'pos="{x:.4f} {y:.4f} {BIN_HEIGHT / 2}" euler="0 0 {a:.4f}" material="bin" contype="4" conaffinity="4"/>'
         )
     return "\n        ".join(geoms)
 
@@ -90,7 +94,7 @@ def scene_xml(image_size: int = 64) -> str:
     <body name="object" pos="-0.1 0 {OBJECT_HALF_HEIGHT}">
       <freejoint name="object"/>
       <geom name="object" type="cylinder" size="{OBJECT_RADIUS} {OBJECT_HALF_HEIGHT}" mass="0.05"
-            material="object" condim="4"/>
+            material="object" condim="4" contype="5" conaffinity="5"/>
     </body>
     <body name="gripper" pos="0 0 0" gravcomp="1">
       <joint name="gx" type="slide" axis="1 0 0" damping="40"/>

@@ -24,6 +24,7 @@ MAX_STEP = 0.025  # metres per 0.1 s step, per axis
 CONTROL_DT = 0.1  # 10 Hz
 ALLOWED_IMAGE_SIZES = (64, 96, 128)
 _SUBSTEP_CHUNKS = 4  # the tip target is interpolated in this many chunks per step
+_MAX_TRACKING_ERROR = 0.01
 
 
 @dataclass(frozen=True)
@@ -32,7 +33,7 @@ class TabletopConfig:
 
     image_size: int = 64
     """Square camera image side in pixels: one of 64, 96, 128."""
-    lag_tau: float = 0.15
+    lag_tau: float = 0.05
     """Time constant (s) of the first-order velocity lag between command and motion; 0 disables it."""
     max_episode_steps: int | None = None
     """Time limit in steps; None uses the task's default."""
@@ -157,7 +158,8 @@ class TabletopEnv(gym.Env):
         self._set_gripper(a[3] >= 0.5)
         # First-order lag: the executed displacement relaxes toward the command.
         self._vel += self._alpha * (a[:3] - self._vel)
-        start = self._target.copy()
+        # A blocked arm does not wind up: the set-point stays within 1 cm of the real tip.
+        start = np.clip(self._target, self.ee_pos - _MAX_TRACKING_ERROR, self.ee_pos + _MAX_TRACKING_ERROR)
         self._target = np.clip(start + self._vel, scene.WORKSPACE_LOW, scene.WORKSPACE_HIGH)
         self._vel = self._target - start  # hitting a workspace wall stops motion into it
         n = self._n_substeps // _SUBSTEP_CHUNKS

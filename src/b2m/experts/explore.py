@@ -16,7 +16,9 @@ from b2m.envs import scene
 from b2m.experts.base import Expert
 from b2m.experts.teleop import TeleopNoiseConfig
 
-EXPLORE_NOISE = TeleopNoiseConfig(ou_sigma=0.006, ou_theta=0.2, hesitation_prob=0.02, overshoot_prob=0.0)
+# Scripted exploration is smooth: small OU noise, no hesitations or overshoots (each is a
+# velocity jump that the arm's lag turns into equivariance error).
+EXPLORE_NOISE = TeleopNoiseConfig(ou_sigma=0.003, ou_theta=0.2, hesitation_prob=0.0, overshoot_prob=0.0)
 
 
 class ExploreExpert(Expert):

@@ -1,0 +1,78 @@
+"""Issue 2 figures: env speed, demonstrator success, collection time and dataset size.
+
+    python benchmarks/bench_world.py [--seeds 200] [--out benchmarks/results/world.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from b2m.data.collect import record_episode
+from b2m.envs import TASKS, make_env
+from b2m.experts import TeleopNoiseConfig, make_expert
+
+
+def env_speed(task: str, steps: int = 3000) -> float:
+    env = make_env(task)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    acts = rng.uniform(env.action_space.low, env.action_space.high, (steps, 4)).astype(np.float32)
+    t = time.perf_counter()
+    for a in acts:
+        _, _, term, trunc, _ = env.step(a)  # every step renders the 64x64 observation
+        if term or trunc:
+            env.reset()
+    return steps / (time.perf_counter() - t)
+
+
+def expert_success(task: str, seeds: int, noise: bool) -> float:
+    env = make_env(task)
+    cfg = None if noise else TeleopNoiseConfig.off()
+    wins = [record_episode(env, make_expert(task, cfg, seed=1_000_000 + s), 1_000_000 + s)[1]["success"] for s in range(seeds)]
+    return float(np.mean(wins))
+
+
+def timed_cli(args: list[str]) -> float:
+    t = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "b2m.cli", *args], check=True, stdout=subprocess.DEVNULL,
+                   stderr=subprocess.DEVNULL)
+    return time.perf_counter() - t
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--seeds", type=int, default=200)
+    p.add_argument("--out", type=Path, default=Path("benchmarks/results/world.json"))
+    a = p.parse_args()
+    r: dict = {"env_steps_per_s": {}, "expert_success": {}}
+    for task in TASKS:
+        r["env_steps_per_s"][task] = round(env_speed(task), 1)
+        r["expert_success"][task] = {
+            "noise_on": expert_success(task, a.seeds, True),
+            "noise_off": expert_success(task, a.seeds, False),
+            "seeds": a.seeds,
+        }
+        print(task, r["env_steps_per_s"][task], r["expert_success"][task], flush=True)
+    with tempfile.TemporaryDirectory() as d:
+        pd, ex = Path(d) / "pick-and-drop.hdf5", Path(d) / "explore.hdf5"
+        r["collect_pick_and_drop_s"] = round(timed_cli(["collect", "demos", "--task", "pick-and-drop", "--out", str(pd)]), 1)
+        r["collect_explore_s"] = round(timed_cli(["collect", "explore", "--out", str(ex)]), 1)
+        r["pick_and_drop_mb"] = round(pd.stat().st_size / 1e6, 2)
+        r["explore_mb"] = round(ex.stat().st_size / 1e6, 2)
+    r["cpu_count"] = os.cpu_count()
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    a.out.write_text(json.dumps(r, indent=2))
+    print(json.dumps(r, indent=2))
+
+
+if __name__ == "__main__":
+    main()

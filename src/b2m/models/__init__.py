@@ -1,0 +1,1 @@
+"""Networks: the equivariant encoder E, the BC policy and the conditional MDN density."""

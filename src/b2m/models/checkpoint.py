@@ -1,0 +1,89 @@
+"""Run folders: ``config.json`` + ``model.safetensors`` (+ ``metrics.json``).
+
+Nothing is ever unpickled: weights come from safetensors, configs from JSON.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, fields
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors.torch import load_file, save_file
+
+from b2m.models.density import DensityConfig, DensityNet
+from b2m.models.encoder import Encoder, EncoderConfig
+from b2m.models.policy import BCPolicy, PolicyConfig
+
+# kind -> (module class, its config dataclass)
+MODEL_KINDS: dict[str, tuple[type[torch.nn.Module], type]] = {
+    "encoder": (Encoder, EncoderConfig),
+    "policy": (BCPolicy, PolicyConfig),
+    "density": (DensityNet, DensityConfig),
+}
+
+
+class RunError(ValueError):
+    """A run folder that cannot be used; the message names the folder, the problem and the fix."""
+
+
+def write_json(path: Path, obj: Any) -> None:
+    """Atomic: write a sibling temp file, then rename it over ``path``."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(json.dumps(obj, indent=2, default=str))
+    os.replace(tmp, path)
+
+
+def save_tensors(path: Path, tensors: dict[str, torch.Tensor]) -> None:
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    save_file({k: v.detach().contiguous().cpu() for k, v in tensors.items()}, str(tmp))
+    os.replace(tmp, path)
+
+
+def read_run_config(run_dir: str | os.PathLike, kind: str | None = None) -> dict[str, Any]:
+    run_dir = Path(run_dir)
+    hint = {"encoder": "b2m train encoder", "policy": "b2m train policy", "density": "b2m train density"}
+    fix = f"train it with `{hint[kind]}`" if kind else "train it with `b2m train ...`"
+    if not run_dir.is_dir():
+        raise RunError(f"{run_dir}: no such run folder; {fix}")
+    cfg_path = run_dir / "config.json"
+    if not cfg_path.exists():
+        raise RunError(f"{run_dir}: config.json is missing, so this is not a finished run; {fix}")
+    try:
+        cfg = json.loads(cfg_path.read_text())
+    except json.JSONDecodeError as e:
+        raise RunError(f"{cfg_path}: not valid JSON ({e}); {fix} again") from e
+    if kind is not None and cfg.get("kind") != kind:
+        raise RunError(f"{run_dir}: is a {cfg.get('kind')!r} run, but a {kind!r} run was expected; "
+                       f"pass the folder written by `{hint[kind]}`")
+    if not (run_dir / "model.safetensors").exists():
+        raise RunError(f"{run_dir}: model.safetensors is missing (training never finished an evaluation); {fix}")
+    return cfg
+
+
+def save_model(run_dir: Path, kind: str, model: torch.nn.Module, train_cfg: dict[str, Any], extra: dict | None = None) -> None:
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    save_tensors(run_dir / "model.safetensors", model.state_dict())
+    write_json(run_dir / "config.json", {"kind": kind, "model": asdict(model.cfg), "train": train_cfg, **(extra or {})})
+
+
+def load_model(run_dir: str | os.PathLike, kind: str) -> tuple[torch.nn.Module, dict[str, Any]]:
+    """Rebuild the model of a run folder from its JSON config and safetensors weights."""
+    run_dir = Path(run_dir)
+    cfg = read_run_config(run_dir, kind)
+    cls, cfg_cls = MODEL_KINDS[kind]
+    names = {f.name for f in fields(cfg_cls)}
+    model = cls(cfg_cls(**{k: v for k, v in cfg["model"].items() if k in names}))
+    try:
+        state = load_file(str(run_dir / "model.safetensors"))
+        model.load_state_dict(state)
+    except Exception as e:  # truncated file, or weights of another architecture
+        raise RunError(f"{run_dir / 'model.safetensors'}: cannot be loaded into a {kind} model ({e}); retrain the run") from e
+    model.eval()
+    return model, cfg

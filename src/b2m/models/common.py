@@ -1,0 +1,63 @@
+"""Pieces shared by the models: image checks and the paper's plain conv trunk."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+
+def as_image_batch(images, image_size: int) -> torch.Tensor:
+    """Validate and convert images to a float batch (B, 3, H, W) in [0, 1], channels_last.
+
+    Accepts (H, W, 3) or (B, H, W, 3), as uint8 in [0, 255] or float in [0, 1], numpy or
+    torch. Anything else raises a ValueError naming what was expected.
+    """
+    x = torch.as_tensor(np.asarray(images) if not isinstance(images, torch.Tensor) else images)
+    expected = f"(B, {image_size}, {image_size}, 3) or ({image_size}, {image_size}, 3) uint8 (or float in [0, 1])"
+    if x.ndim == 3:
+        x = x.unsqueeze(0)
+    if x.ndim != 4 or tuple(x.shape[1:]) != (image_size, image_size, 3):
+        raise ValueError(f"image batch has shape {tuple(x.shape)}; expected {expected}")
+    if x.dtype == torch.uint8:
+        x = x.float().div_(255.0)
+    elif x.dtype in (torch.float32, torch.float64, torch.float16):
+        x = x.float()
+        if not torch.isfinite(x).all():
+            raise ValueError("image contains NaN or inf values; expected finite pixels")
+    else:
+        raise ValueError(f"image dtype is {x.dtype}; expected {expected}")
+    return x.permute(0, 3, 1, 2).contiguous(memory_format=torch.channels_last)  # (B, 3, H, W)
+
+
+def trunk_strides(image_size: int, n_layers: int = 5, min_out: int = 3) -> list[int]:
+    """Strides for the paper's 5 conv layers (k3, no padding), adapted to the image size.
+
+    At 224 px all five are stride 2 (224 -> 6). At 64 px that would end at 1x1, so the last
+    layers fall back to stride 1 to keep a spatial map of at least ``min_out``.
+    """
+    strides, s = [], image_size
+    for _ in range(n_layers):
+        if (s - 3) // 2 + 1 >= min_out + 2 or (s - 3) // 2 + 1 >= 6:
+            strides.append(2)
+            s = (s - 3) // 2 + 1
+        else:
+            strides.append(1)
+            s = s - 2
+    return strides
+
+
+def trunk_out_size(image_size: int) -> int:
+    s = image_size
+    for st in trunk_strides(image_size):
+        s = (s - 3) // st + 1
+    return s
+
+
+def conv_trunk(image_size: int, channels: int = 64, last_channels: int = 8) -> nn.Sequential:
+    """3 -> 64 -> 64 -> 64 -> 64 -> 8 channels, kernel 3, no padding, ReLU, no norm layers."""
+    chans = [3, channels, channels, channels, channels, last_channels]
+    layers: list[nn.Module] = []
+    for cin, cout, st in zip(chans[:-1], chans[1:], trunk_strides(image_size)):
+        layers += [nn.Conv2d(cin, cout, 3, stride=st), nn.ReLU()]
+    return nn.Sequential(*layers)

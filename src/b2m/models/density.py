@@ -1,0 +1,112 @@
+"""The conditional Mixture Density Network rho(z | o_0, g).
+
+Its trunk sees only o_0, the episode's first image (which shows where the object is),
+never the current image: conditioning on the current image would let the density read the
+gripper's position off the image and collapse. g is the gripper state (0 open, 1 closed).
+An auxiliary decoder reconstructs o_0 from the trunk's feature map, which steadies training.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+from torch import distributions as D
+from torch.nn import functional as F
+
+from b2m.models.common import conv_trunk, trunk_out_size
+
+
+@dataclass(frozen=True)
+class DensityConfig:
+    image_size: int = 64
+    """Side of o_0 in pixels."""
+    n_components: int = 10
+    """Mixture components N (the paper: 10)."""
+    latent_dim: int = 3
+    """Dimension of z."""
+    channels: int = 64
+    """Channels of the trunk's first four conv layers."""
+    last_channels: int = 8
+    """Channels of the trunk's last conv layer."""
+    hidden: int = 16
+    """Units of the two FC layers (the authors' code: 16)."""
+    var_floor: float = 1e-3
+    """Lower bound on each component variance, in normalised latent units."""
+    decoder: bool = True
+    """Build the auxiliary deconvolution decoder of o_0."""
+
+
+class DensityNet(nn.Module):
+    def __init__(self, cfg: DensityConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.trunk = conv_trunk(cfg.image_size, cfg.channels, cfg.last_channels)
+        s = trunk_out_size(cfg.image_size)
+        self.fc1 = nn.Linear(cfg.last_channels * s * s, cfg.hidden)
+        self.fc2 = nn.Linear(cfg.hidden + 1, cfg.hidden)
+        n, d = cfg.n_components, cfg.latent_dim
+        self.mean_head = nn.Linear(cfg.hidden, n * d)
+        self.var_head = nn.Linear(cfg.hidden, n * d)
+        self.logit_head = nn.Linear(cfg.hidden, n)
+        if cfg.decoder:
+            self.decoder = nn.Sequential(
+                nn.ConvTranspose2d(cfg.last_channels, 64, 4, 2, 1), nn.ReLU(),
+                nn.ConvTranspose2d(64, 64, 4, 2, 1), nn.ReLU(),
+                nn.ConvTranspose2d(64, 32, 4, 2, 1), nn.ReLU(),
+                nn.ConvTranspose2d(32, 32, 4, 2, 1), nn.ReLU(),
+                nn.Conv2d(32, 3, 3, 1, 1),
+            )
+        # z is modelled as (z - z_mean) / z_scale: the latents span ~0.3 m, while the
+        # ELU + 1 variance head starts near 1. Fitted on training latents, saved with the weights.
+        self.register_buffer("z_mean", torch.zeros(cfg.latent_dim))
+        self.register_buffer("z_scale", torch.ones(()))
+
+    def set_normalizer(self, z: torch.Tensor) -> None:
+        self.z_mean.copy_(z.mean(0))
+        self.z_scale.copy_(z.std(0).mean().clamp_min(1e-4))
+
+    def features(self, o0: torch.Tensor) -> torch.Tensor:
+        return self.trunk(o0 - 0.5)  # (B, C, s, s)
+
+    def mixture_params(self, fmap: torch.Tensor, g: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        B = fmap.shape[0]
+        n, d = self.cfg.n_components, self.cfg.latent_dim
+        h = F.relu(self.fc1(torch.flatten(fmap, 1)))
+        h = F.relu(self.fc2(torch.cat([h, g.float().view(B, 1)], 1)))
+        means = self.mean_head(h).view(B, n, d)
+        # The authors' parametrisation: a variance (not a std) of ELU + 1 + 1e-5, plus a floor.
+        var = (F.elu(self.var_head(h)) + 1 + 1e-5).clamp_min(self.cfg.var_floor).view(B, n, d)
+        return means, var, self.logit_head(h)
+
+    def forward(self, o0: torch.Tensor, g: torch.Tensor) -> tuple[D.MixtureSameFamily, torch.Tensor | None]:
+        """o0: (B, 3, H, W) in [0, 1]; g: (B,) or (B, 1). Returns (mixture over normalised z, recon)."""
+        fmap = self.features(o0)
+        mix = make_mixture(*self.mixture_params(fmap, g))
+        recon = None
+        if self.cfg.decoder:
+            recon = torch.sigmoid(F.interpolate(self.decoder(fmap), size=o0.shape[-2:], mode="bilinear", align_corners=False))
+        return mix, recon
+
+    def log_prob(self, mix: D.MixtureSameFamily, z: torch.Tensor) -> torch.Tensor:
+        """log rho(z) in the units of z: includes the Jacobian of the normalisation."""
+        u = (z - self.z_mean) / self.z_scale
+        return mix.log_prob(u) - self.cfg.latent_dim * torch.log(self.z_scale)
+
+
+def make_mixture(means: torch.Tensor, var: torch.Tensor, logits: torch.Tensor) -> D.MixtureSameFamily:
+    """Diagonal-Gaussian mixture: means, var (B, N, d), logits (B, N)."""
+    comp = D.Independent(D.Normal(means, var.sqrt()), 1)
+    return D.MixtureSameFamily(D.Categorical(logits=logits), comp)
+
+
+def density_loss(net: DensityNet, o0: torch.Tensor, g: torch.Tensor, z: torch.Tensor,
+                 recon_weight: float) -> tuple[torch.Tensor, dict[str, float]]:
+    """-mean log rho(E(o_t) | o_0, g) (z from a frozen E) + recon_weight * mean (o_0 - o0_hat)^2."""
+    mix, recon = net(o0, g)
+    nll = -net.log_prob(mix, z).mean()
+    rec = F.mse_loss(recon, o0) if recon is not None else torch.zeros(())
+    return nll + recon_weight * rec, {"nll": float(nll), "recon": float(rec)}
+
+

@@ -1,0 +1,166 @@
+"""The behaviour-cloning policy: image (+ gripper state) -> [dx, dy, dz, gripper].
+
+Two backbones: the paper's ResNet18 (from scratch, or from a local torchvision-format
+weights file) and a small CNN. The action normaliser is a buffer of the module, so it is
+saved and loaded with the weights.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from b2m.models.common import as_image_batch
+
+Backbone = Literal["cnn", "resnet18"]
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    image_size: int = 64
+    """Input image side in pixels."""
+    backbone: Backbone = "cnn"
+    """'cnn' (small CNN) or 'resnet18' (the paper's backbone, trained from scratch)."""
+    use_gripper: bool = True
+    """Feed the gripper state to the head beside the image features."""
+    hidden: int = 64
+    """Units of each of the head's two hidden layers (the paper: 64-64)."""
+
+
+class BasicBlock(nn.Module):
+    def __init__(self, cin: int, cout: int, stride: int) -> None:
+        super().__init__()
+        self.conv1 = nn.Conv2d(cin, cout, 3, stride, 1, bias=False)
+        self.bn1 = nn.BatchNorm2d(cout)
+        self.conv2 = nn.Conv2d(cout, cout, 3, 1, 1, bias=False)
+        self.bn2 = nn.BatchNorm2d(cout)
+        self.downsample = None
+        if stride != 1 or cin != cout:
+            self.downsample = nn.Sequential(nn.Conv2d(cin, cout, 1, stride, bias=False), nn.BatchNorm2d(cout))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        out = F.relu(self.bn1(self.conv1(x)))
+        out = self.bn2(self.conv2(out))
+        return F.relu(out + (x if self.downsample is None else self.downsample(x)))
+
+
+class ResNet18(nn.Module):
+    """torchvision's resnet18 layout (conv1..layer4 + global pool), names kept for its weights."""
+
+    out_dim = 512
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.conv1 = nn.Conv2d(3, 64, 7, 2, 3, bias=False)
+        self.bn1 = nn.BatchNorm2d(64)
+        self.maxpool = nn.MaxPool2d(3, 2, 1)
+        cfg = [(64, 64, 1), (64, 128, 2), (128, 256, 2), (256, 512, 2)]
+        for i, (cin, cout, st) in enumerate(cfg, 1):
+            setattr(self, f"layer{i}", nn.Sequential(BasicBlock(cin, cout, st), BasicBlock(cout, cout, 1)))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = self.maxpool(F.relu(self.bn1(self.conv1(x))))
+        x = self.layer4(self.layer3(self.layer2(self.layer1(x))))
+        return torch.flatten(F.adaptive_avg_pool2d(x, 1), 1)  # (B, 512)
+
+    def load_torchvision_weights(self, path: str | Path) -> None:
+        """Load a local torchvision resnet18 state dict saved as .safetensors (fc.* is ignored)."""
+        from safetensors.torch import load_file
+
+        path = Path(path)
+        if path.suffix != ".safetensors":
+            raise ValueError(f"{path}: weights must be a .safetensors file (b2m never unpickles .pth files)")
+        state = {k: v for k, v in load_file(path).items() if not k.startswith("fc.")}
+        missing, unexpected = self.load_state_dict(state, strict=False)
+        if missing or unexpected:
+            raise ValueError(f"{path}: not a torchvision resnet18 state dict (missing {missing[:3]}, unexpected {unexpected[:3]})")
+
+
+class SmallCNN(nn.Module):
+    """Four stride-2 conv blocks with batch norm, then a 4x4 map flattened.
+
+    Flattening (not global pooling) keeps where things are in the image, which is what a
+    policy that must reach an object needs.
+    """
+
+    out_dim = 32 * 4 * 4
+
+    def __init__(self) -> None:
+        super().__init__()
+        chans = [3, 32, 64, 128, 256]
+        layers: list[nn.Module] = []
+        for cin, cout in zip(chans[:-1], chans[1:]):
+            layers += [nn.Conv2d(cin, cout, 3, 2, 1), nn.BatchNorm2d(cout), nn.ReLU(),
+                       nn.Conv2d(cout, cout, 3, 1, 1), nn.BatchNorm2d(cout), nn.ReLU()]
+        self.net = nn.Sequential(*layers)
+        self.squeeze = nn.Sequential(nn.Conv2d(256, 32, 1), nn.ReLU())
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        f = self.squeeze(F.adaptive_avg_pool2d(self.net(x), 4))  # (B, 32, 4, 4)
+        return torch.flatten(f, 1)  # (B, 512)
+
+
+BACKBONES: dict[str, type[nn.Module]] = {"cnn": SmallCNN, "resnet18": ResNet18}
+
+
+class BCPolicy(nn.Module):
+    def __init__(self, cfg: PolicyConfig) -> None:
+        super().__init__()
+        if cfg.backbone not in BACKBONES:
+            raise ValueError(f"unknown backbone {cfg.backbone!r}; choose one of {sorted(BACKBONES)}")
+        self.cfg = cfg
+        self.backbone = BACKBONES[cfg.backbone]()
+        din = self.backbone.out_dim + (1 if cfg.use_gripper else 0)
+        self.head = nn.Sequential(nn.Linear(din, cfg.hidden), nn.ReLU(), nn.Linear(cfg.hidden, cfg.hidden), nn.ReLU(),
+                                  nn.Linear(cfg.hidden, 4))
+        # Normaliser of the xyz targets, fitted on the training actions and saved with the weights.
+        self.register_buffer("act_mean", torch.zeros(3))
+        self.register_buffer("act_std", torch.ones(3))
+        self.register_buffer("img_mean", torch.full((1, 3, 1, 1), 0.5))
+        self.register_buffer("img_std", torch.full((1, 3, 1, 1), 0.25))
+
+    def set_normalizer(self, actions_xyz: torch.Tensor, images: torch.Tensor | None = None) -> None:
+        self.act_mean.copy_(actions_xyz.mean(0))
+        self.act_std.copy_(actions_xyz.std(0).clamp_min(1e-4))
+        if images is not None:  # (N, 3, H, W) float
+            self.img_mean.copy_(images.mean((0, 2, 3), keepdim=True))
+            self.img_std.copy_(images.std((0, 2, 3), keepdim=True).clamp_min(1e-3))
+
+    def forward(self, x: torch.Tensor, gripper: torch.Tensor | None = None) -> torch.Tensor:
+        """x: (B, 3, H, W) in [0, 1]; gripper: (B, 1). Returns raw (B, 4): normalised xyz, gripper logit."""
+        f = self.backbone((x - self.img_mean) / self.img_std)
+        if self.cfg.use_gripper:
+            if gripper is None:
+                raise ValueError("this policy was trained with the gripper state; pass gripper (B, 1)")
+            f = torch.cat([f, gripper.float().view(-1, 1)], 1)
+        return self.head(f)
+
+    def to_action(self, raw: torch.Tensor) -> torch.Tensor:
+        """Raw outputs (B, 4) -> env actions (B, 4): xyz in metres, gripper probability."""
+        xyz = raw[:, :3] * self.act_std + self.act_mean
+        return torch.cat([xyz, torch.sigmoid(raw[:, 3:4])], 1)
+
+    @torch.no_grad()
+    def predict(self, images, gripper=None) -> torch.Tensor:
+        x = as_image_batch(images, self.cfg.image_size)
+        g = None if gripper is None else torch.as_tensor(gripper, dtype=torch.float32).view(-1, 1)
+        return self.to_action(self(x, g))
+
+
+def bc_loss(policy: BCPolicy, raw: torch.Tensor, actions: torch.Tensor, xyz_weight: float, gripper_weight: float,
+            gripper_loss: Literal["bce", "mse"] = "bce") -> tuple[torch.Tensor, dict[str, float]]:
+    """MSE on normalised xyz plus BCE (or MSE) on the gripper bit, both averaged over the batch."""
+    target = (actions[:, :3] - policy.act_mean) / policy.act_std
+    l_xyz = F.mse_loss(raw[:, :3], target)
+    g = actions[:, 3:4]
+    if gripper_loss == "bce":
+        l_g = F.binary_cross_entropy_with_logits(raw[:, 3:4], g)
+    else:
+        l_g = F.mse_loss(torch.sigmoid(raw[:, 3:4]), g)
+    loss = xyz_weight * l_xyz + gripper_weight * l_g
+    return loss, {"xyz_mse": float(l_xyz), "gripper": float(l_g)}

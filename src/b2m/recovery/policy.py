@@ -1,0 +1,193 @@
+"""The recovery policy, the gate, and the recovery-augmented BC policy."""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import torch
+
+from b2m.envs import MAX_STEP
+from b2m.models.checkpoint import RunError, load_model, read_run_config
+from b2m.models.common import as_image_batch
+from b2m.models.density import DensityNet, make_mixture
+from b2m.models.encoder import Encoder
+from b2m.models.policy import BCPolicy
+
+ACTION_LOW = np.array([-MAX_STEP] * 3 + [0.0], np.float32)
+ACTION_HIGH = np.array([MAX_STEP] * 3 + [1.0], np.float32)
+
+
+@dataclass(frozen=True)
+class RecoveryConfig:
+    mode: Literal["log-unit", "density"] = "log-unit"
+    """'log-unit': eta * g/||g||, g = grad log rho (authors' code). 'density': eta * grad rho (paper's text)."""
+    eta: float | None = None
+    """Step scale (m). None: the demonstrations' median step length, from the density run's calibration."""
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("log-unit", "density"):
+            raise ValueError(f"recovery mode must be 'log-unit' or 'density', got {self.mode!r}")
+        if self.eta is not None and not self.eta > 0:
+            raise ValueError(f"eta must be > 0, got {self.eta}")
+
+
+@dataclass(frozen=True)
+class GateConfig:
+    mode: Literal["log", "density"] = "log"
+    """'log': sigmoid((log rho - eps) / tau) (authors' code). 'density': sigmoid((rho + eps) / tau) (paper's text)."""
+    eps: float | None = None
+    """Offset. None: calibrated; 'log' uses the q-quantile of held-out log rho, 'density' minus the q-quantile of rho."""
+    tau: float | None = None
+    """Temperature. None: 0.5 for 'log' (authors' value); half the calibrated rho quantile for 'density'."""
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("log", "density"):
+            raise ValueError(f"gate mode must be 'log' or 'density', got {self.mode!r}")
+        if self.tau is not None and not self.tau > 0:
+            raise ValueError(f"tau must be > 0, got {self.tau}")
+
+
+class Gate:
+    """rho_bar in (0, 1): how much to trust BC at a latent with log-density ``log_rho``."""
+
+    def __init__(self, cfg: GateConfig, calibration: dict[str, float] | None = None) -> None:
+        calib = calibration or {}
+        self.mode = cfg.mode
+        if cfg.mode == "log":
+            self.eps = cfg.eps if cfg.eps is not None else _need(calib, "eps_log")
+            self.tau = cfg.tau if cfg.tau is not None else 0.5
+        else:
+            self.eps = cfg.eps if cfg.eps is not None else -_need(calib, "eps_density")
+            self.tau = cfg.tau if cfg.tau is not None else 0.5 * _need(calib, "eps_density")
+
+    def __call__(self, log_rho: float) -> float:
+        if not math.isfinite(log_rho):
+            return 0.0 if log_rho < 0 or math.isnan(log_rho) else 1.0
+        x = (log_rho - self.eps) / self.tau if self.mode == "log" else (math.exp(min(log_rho, 700.0)) + self.eps) / self.tau
+        return float(1.0 / (1.0 + math.exp(-max(min(x, 700.0), -700.0))))
+
+
+def _need(calib: dict[str, float], key: str) -> float:
+    if key not in calib:
+        raise RunError(f"the density run has no calibrated {key!r}; retrain it with `b2m train density`, "
+                       "or pass eps (and tau) explicitly")
+    return float(calib[key])
+
+
+class RecoveryPolicy:
+    """pi_R(z): a step up the density of the demonstrations' latents."""
+
+    def __init__(self, cfg: RecoveryConfig, calibration: dict[str, float] | None = None) -> None:
+        self.mode = cfg.mode
+        self.eta = cfg.eta if cfg.eta is not None else _need(calibration or {}, "eta")
+
+    def __call__(self, density: DensityNet, mix, z: torch.Tensor) -> tuple[np.ndarray, float, bool]:
+        """z: (3,). Returns (action (3,), log rho, degenerate) where degenerate flags a zero/NaN gradient."""
+        z = z.detach().clone().requires_grad_(True)
+        lp = density.log_prob(mix, z.unsqueeze(0))[0]
+        (g,) = torch.autograd.grad(lp, z)
+        g = g.numpy().astype(np.float64)
+        log_rho = float(lp)
+        norm = float(np.linalg.norm(g))
+        if not np.isfinite(g).all() or norm < 1e-12:
+            return np.zeros(3), log_rho, True
+        if self.mode == "log-unit":
+            return self.eta * g / norm, log_rho, False
+        step = self.eta * math.exp(log_rho) * g  # grad rho = rho * grad log rho
+        if not np.isfinite(step).all():
+            return np.zeros(3), log_rho, True
+        return step, log_rho, False
+
+
+def _check_obs(obs: dict[str, Any]) -> None:
+    if not isinstance(obs, dict) or "image" not in obs or "gripper" not in obs:
+        raise ValueError("obs must be a dict with 'image' (H, W, 3) uint8 and 'gripper' (1,) float32, as the env returns")
+
+
+class BCAgent:
+    """Plain BC behind the same reset/act interface as :class:`AugmentedPolicy`."""
+
+    def __init__(self, bc: BCPolicy) -> None:
+        self.bc = bc.eval()
+
+    def reset(self, first_obs: dict[str, Any]) -> None:
+        _check_obs(first_obs)
+
+    @torch.no_grad()
+    def bc_action(self, x: torch.Tensor, gripper: np.ndarray) -> np.ndarray:
+        g = torch.as_tensor(np.asarray(gripper, np.float32)).view(1, 1)
+        return self.bc.to_action(self.bc(x, g))[0].numpy()
+
+    def act(self, obs: dict[str, Any]) -> tuple[np.ndarray, dict[str, Any]]:
+        _check_obs(obs)
+        a = self.bc_action(as_image_batch(obs["image"], self.bc.cfg.image_size), obs["gripper"])
+        return np.clip(a, ACTION_LOW, ACTION_HIGH).astype(np.float32), {"bc_action": a}
+
+
+class AugmentedPolicy(BCAgent):
+    """BC blended with density-guided recovery: a = rho_bar * pi_BC + (1 - rho_bar) * pi_R."""
+
+    def __init__(self, bc: BCPolicy, encoder: Encoder, density: DensityNet, recovery: RecoveryConfig = RecoveryConfig(),
+                 gate: GateConfig = GateConfig(), calibration: dict[str, float] | None = None) -> None:
+        super().__init__(bc)
+        sizes = {bc.cfg.image_size, encoder.cfg.image_size, density.cfg.image_size}
+        if len(sizes) != 1:
+            raise ValueError(f"the policy, encoder and density expect different image sizes {sorted(sizes)}; "
+                             "train them on data of one image size")
+        self.encoder, self.density = encoder.eval(), density.eval()
+        self.recovery = RecoveryPolicy(recovery, calibration)
+        self.gate = Gate(gate, calibration)
+        self._cache: dict[int, tuple[torch.Tensor, ...]] | None = None
+
+    @torch.no_grad()
+    def reset(self, first_obs: dict[str, Any]) -> None:
+        """Cache the mixture for o_0 = ``first_obs['image']``, for both gripper states."""
+        _check_obs(first_obs)
+        o0 = as_image_batch(first_obs["image"], self.density.cfg.image_size)
+        fmap = self.density.features(o0)
+        self._cache = {g: self.density.mixture_params(fmap, torch.tensor([float(g)])) for g in (0, 1)}
+
+    def act(self, obs: dict[str, Any]) -> tuple[np.ndarray, dict[str, Any]]:
+        if self._cache is None:
+            raise RuntimeError("call reset(first_obs) at the start of every episode before act()")
+        _check_obs(obs)
+        x = as_image_batch(obs["image"], self.bc.cfg.image_size)
+        bc_a = self.bc_action(x, obs["gripper"])
+        with torch.no_grad():
+            z = self.encoder(x)[0]
+        g = int(float(np.asarray(obs["gripper"]).reshape(-1)[0]) >= 0.5)
+        mix = make_mixture(*self._cache[g])
+        rec, log_rho, degenerate = self.recovery(self.density, mix, z)
+        rho_bar = self.gate(log_rho)
+        a = bc_a.astype(np.float64).copy()
+        a[:3] = rho_bar * bc_a[:3] + (1.0 - rho_bar) * rec
+        a = np.nan_to_num(a, nan=0.0)
+        action = np.clip(a, ACTION_LOW, ACTION_HIGH).astype(np.float32)
+        return action, {"log_rho": log_rho, "rho_bar": rho_bar, "z": z.numpy().copy(), "recovery_action": rec,
+                        "bc_action": bc_a, "zero_gradient": degenerate}
+
+
+def file_digest(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+
+
+def load_policy(run_dir: str | Path, encoder: str | Path | None = None, density: str | Path | None = None,
+                recovery: RecoveryConfig = RecoveryConfig(), gate: GateConfig = GateConfig()) -> BCAgent:
+    """Plain BC from a policy run; with ``encoder`` and ``density`` runs, the augmented policy."""
+    bc, _ = load_model(run_dir, "policy")
+    if (encoder is None) != (density is None):
+        raise ValueError("pass both encoder and density run folders for BC+recovery, or neither for plain BC")
+    if encoder is None:
+        return BCAgent(bc)  # type: ignore[arg-type]
+    enc, _ = load_model(encoder, "encoder")
+    dens, dcfg = load_model(density, "density")
+    want = dcfg.get("encoder_digest")
+    if want and want != file_digest(Path(encoder) / "model.safetensors"):
+        raise RunError(f"{density} was trained on the latents of another encoder than {encoder} "
+                       f"(it names {dcfg.get('encoder_run')}); pass that encoder, or retrain the density")
+    return AugmentedPolicy(bc, enc, dens, recovery, gate, dcfg.get("calibration"))  # type: ignore[arg-type]

@@ -1,0 +1,133 @@
+"""The training loop shared by the encoder, the BC policy and the density.
+
+Every run folder gets ``config.json`` + ``model.safetensors`` (the best model on the
+validation metric), ``metrics.json`` (loss curves), and ``last.safetensors`` +
+``state.json`` (weights and Adam state of the last evaluation) for ``--resume``.
+Batches are drawn from ``numpy.random.default_rng([seed, step])``, so a resumed run draws
+the same batches as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import torch
+from safetensors.torch import load_file
+from tqdm import tqdm
+
+from b2m.models.checkpoint import RunError, save_model, save_tensors, write_json
+
+
+@dataclass
+class Loop:
+    """What a trainer hands to :func:`fit`."""
+
+    kind: str
+    model: torch.nn.Module
+    train_cfg: dict[str, Any]
+    batch: Callable[[np.random.Generator], Any]
+    loss: Callable[[Any], tuple[torch.Tensor, dict[str, float]]]
+    evaluate: Callable[[], tuple[float, dict[str, float]]]
+    extra_config: Callable[[], dict[str, Any]] | None = None
+
+
+def set_threads() -> None:
+    torch.set_num_threads(max(1, os.cpu_count() or 1))
+
+
+def prepare_run_dir(out: Path, resume: bool, overwrite: bool) -> None:
+    out = Path(out)
+    if resume:
+        if not (out / "state.json").exists():
+            raise RunError(f"{out}: nothing to resume (no state.json); run without --resume to start it")
+        return
+    if out.exists() and any(out.iterdir()):
+        if not overwrite:
+            raise FileExistsError(f"{out} exists and is not empty; pass --resume to continue it or --overwrite to replace it")
+        for name in ("model.safetensors", "last.safetensors", "state.json", "metrics.json", "config.json"):
+            (out / name).unlink(missing_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
+
+
+def _flatten_optimizer(opt: torch.optim.Optimizer) -> dict[str, torch.Tensor]:
+    flat = {}
+    for i, st in opt.state_dict()["state"].items():
+        for k, v in st.items():
+            flat[f"opt.{i}.{k}"] = torch.as_tensor(v)
+    return flat
+
+
+def _restore_optimizer(opt: torch.optim.Optimizer, tensors: dict[str, torch.Tensor]) -> None:
+    state: dict[int, dict[str, torch.Tensor]] = {}
+    for key, v in tensors.items():
+        if key.startswith("opt."):
+            _, i, k = key.split(".", 2)
+            state.setdefault(int(i), {})[k] = v
+    opt.load_state_dict({"state": state, "param_groups": opt.state_dict()["param_groups"]})
+
+
+def fit(loop: Loop, out: Path, steps: int, lr: float, eval_every: int, resume: bool = False,
+        desc: str = "train") -> dict[str, Any]:
+    """Train ``loop.model`` with Adam for ``steps`` steps, keeping the best model on validation."""
+    out = Path(out)
+    model = loop.model
+    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    metrics: dict[str, Any] = {"train": [], "valid": [], "best_step": None, "best_valid": float("inf")}
+    start, elapsed0 = 0, 0.0
+    if resume:
+        state = json.loads((out / "state.json").read_text())
+        tensors = load_file(str(out / "last.safetensors"))
+        model.load_state_dict({k[len("model."):]: v for k, v in tensors.items() if k.startswith("model.")})
+        _restore_optimizer(opt, tensors)
+        metrics = json.loads((out / "metrics.json").read_text())
+        start, elapsed0 = state["step"], state.get("elapsed_s", 0.0)
+        if start >= steps:
+            return metrics
+    t0 = time.perf_counter()
+    running: dict[str, float] = {}
+
+    def checkpoint(step: int) -> None:
+        model.eval()
+        with torch.no_grad():
+            val, logs = loop.evaluate()
+        model.train()
+        metrics["valid"].append({"step": step, "metric": val, **logs})
+        if val < metrics["best_valid"]:
+            metrics["best_valid"], metrics["best_step"] = val, step
+            save_model(out, loop.kind, model, loop.train_cfg, loop.extra_config() if loop.extra_config else None)
+        metrics["train_time_s"] = elapsed0 + time.perf_counter() - t0
+        save_tensors(out / "last.safetensors", {**{f"model.{k}": v for k, v in model.state_dict().items()},
+                                               **_flatten_optimizer(opt)})
+        write_json(out / "metrics.json", metrics)
+        write_json(out / "state.json", {"step": step, "elapsed_s": metrics["train_time_s"]})
+
+    model.train()
+    with tqdm(total=steps, initial=start, desc=desc, unit="step", dynamic_ncols=True) as bar:
+        for step in range(start + 1, steps + 1):
+            seed = loop.train_cfg.get("seed", 0)
+            batch = loop.batch(np.random.default_rng([seed, step]))
+            loss, logs = loop.loss(batch)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            for k, v in {"loss": float(loss), **logs}.items():
+                running[k] = 0.9 * running.get(k, v) + 0.1 * v
+            if step % 25 == 0 or step == steps:
+                metrics["train"].append({"step": step, **{k: round(v, 6) for k, v in running.items()}})
+                bar.set_postfix(loss=f"{running['loss']:.4g}", best=f"{metrics['best_valid']:.4g}")
+            bar.update(1)
+            if step % eval_every == 0 or step == steps:
+                checkpoint(step)
+    # The model in memory is the last one; callers that need the best reload it from disk.
+    return metrics
+
+
+def seed_everything(seed: int) -> None:
+    torch.manual_seed(seed)
+    np.random.seed(seed)

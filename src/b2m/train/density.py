@@ -1,0 +1,96 @@
+"""``b2m train density``: fit rho(z | o_0, g) to the frozen encoder's latents of demonstrations.
+
+After training, eps (the gate's offset) is calibrated on held-out demonstrations and eta
+(the recovery step) is set to the demonstrations' median step length; both are written to
+the run's config.json under ``calibration``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from b2m.config import TrainDensityConfig, to_json_dict
+from b2m.data import open_dataset
+from b2m.data.arrays import FlatEpisodes
+from b2m.models.checkpoint import load_model, read_run_config, write_json
+from b2m.models.density import DensityConfig, DensityNet, density_loss
+from b2m.recovery.policy import file_digest
+from b2m.train.common import Loop, fit, prepare_run_dir, seed_everything, set_threads
+from b2m.train.encoder import encode_all
+
+
+@torch.no_grad()
+def log_rho(net: DensityNet, eps: FlatEpisodes, z: torch.Tensor, chunk: int = 512) -> np.ndarray:
+    """log rho(z_t | o_0 of t's episode, g_t) for every step."""
+    first = torch.as_tensor(eps.first_index)
+    out = []
+    for s in range(0, len(z), chunk):
+        sl = slice(s, s + chunk)
+        mix, _ = net(eps.to_float(first[sl]), eps.gripper[sl, 0])
+        out.append(net.log_prob(mix, z[sl]))
+    return torch.cat(out).numpy()
+
+
+def calibrate(net: DensityNet, valid: FlatEpisodes, z_valid: torch.Tensor, train: FlatEpisodes, q: float) -> dict[str, Any]:
+    lr = log_rho(net, valid, z_valid)
+    step = np.linalg.norm(train.actions[:, :3].numpy(), axis=1)
+    return {
+        "quantile": q,
+        "eps_log": float(np.quantile(lr, q)),  # gate offset for sigmoid((log rho - eps) / tau)
+        "eps_density": float(np.quantile(np.exp(lr), q)),  # for the paper-literal gate on rho
+        "log_rho_valid_median": float(np.median(lr)),
+        "eta": float(np.median(step[step > 0])),  # median demonstration step length (m)
+    }
+
+
+def run(cfg: TrainDensityConfig) -> dict[str, Any]:
+    set_threads()
+    seed_everything(cfg.seed)
+    prepare_run_dir(cfg.out, cfg.resume, cfg.overwrite)
+    encoder, _ = load_model(cfg.encoder, "encoder")
+    with open_dataset(cfg.data) as ds:
+        if ds.kind != "demos":
+            raise ValueError(f"{cfg.data}: is exploration data; the density is fitted to task demonstrations")
+        if ds.image_shape[0] != encoder.cfg.image_size:
+            raise ValueError(f"{cfg.data}: {ds.image_shape[0]} px images, but {cfg.encoder} expects "
+                             f"{encoder.cfg.image_size} px")
+        train, valid = FlatEpisodes.load(ds, ds.train), FlatEpisodes.load(ds, ds.valid)
+        size, task = ds.image_shape[0], ds.task
+    z_train, z_valid = encode_all(encoder, train), encode_all(encoder, valid)  # E is frozen
+    net = DensityNet(DensityConfig(image_size=size, n_components=cfg.n_components, decoder=cfg.recon_weight > 0,
+                                   var_floor=cfg.var_floor))
+    net.set_normalizer(z_train)
+    net = net.to(memory_format=torch.channels_last)
+    first = torch.as_tensor(train.first_index)
+
+    def batch(rng: np.random.Generator):
+        k = rng.integers(0, len(z_train), cfg.batch_size)
+        return train.to_float(first[k]), train.gripper[k, 0], z_train[k]
+
+    def loss(b):
+        o0, g, z = b
+        return density_loss(net, o0, g, z, cfg.recon_weight)
+
+    def evaluate():
+        nll = -float(log_rho(net, valid, z_valid).mean())
+        return nll, {"valid_nll": nll}
+
+    calib: dict[str, Any] = {}
+    digest = file_digest(Path(cfg.encoder) / "model.safetensors")
+    train_cfg = {**to_json_dict(cfg), "image_size": size, "task": task}
+    loop = Loop("density", net, train_cfg, batch, loss, evaluate,
+                extra_config=lambda: {"encoder_run": str(Path(cfg.encoder).resolve()), "encoder_digest": digest,
+                                      "calibration": calib})
+    metrics = fit(loop, cfg.out, cfg.steps, cfg.lr, cfg.eval_every, cfg.resume, desc="train density")
+    best, _ = load_model(cfg.out, "density")
+    calib.update(calibrate(best, valid, z_valid, train, cfg.calibration_quantile))
+    run_cfg = read_run_config(cfg.out, "density")
+    run_cfg["calibration"] = calib
+    write_json(Path(cfg.out) / "config.json", run_cfg)
+    print(f"density: best valid NLL {metrics['best_valid']:.3f} at step {metrics['best_step']}; "
+          f"eps = {calib['eps_log']:.3f} (q = {cfg.calibration_quantile}), eta = {calib['eta'] * 100:.2f} cm/step")
+    return {**metrics, "calibration": calib}

@@ -1,0 +1,94 @@
+"""Encoder diagnostics: equivariance residual, latent vs ground truth, and the latent map."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from b2m.config import DiagnoseEncoderConfig
+from b2m.data import open_dataset
+from b2m.data.arrays import FlatEpisodes
+from b2m.envs import scene
+from b2m.models.checkpoint import load_model, write_json
+from b2m.train.encoder import TransitionPairs, _residuals, encode_all
+
+
+def measure(encoder, eps: FlatEpisodes) -> tuple[dict[str, float], np.ndarray]:
+    z = encode_all(encoder, eps).numpy()
+    rel = eps.ee_pos - eps.ee_pos[eps.first_index]  # ee_pos(s) - ee_pos(o_0)
+    err = np.linalg.norm(z - rel, axis=1) * 100
+    r, n = _residuals(encoder, TransitionPairs(eps, 3))
+    return {
+        "episodes": len(eps.lengths),
+        "steps": int(eps.lengths.sum()),
+        "latent_error_cm_median": float(np.median(err)),
+        "latent_error_cm_p90": float(np.percentile(err, 90)),
+        "residual_mean_cm": float(r.mean() * 100),
+        "action_sum_mean_cm": float(n.mean() * 100),
+        "residual_fraction": float(r.mean() / n.mean()),
+    }, z
+
+
+def plot_latent_map(path: Path, panels: list[tuple[str, FlatEpisodes, np.ndarray]], max_traj: int = 20) -> Path:
+    """Like the paper's latent-space figure: E of demonstration trajectories on the table plane."""
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 4.2), squeeze=False)
+    tx, ty = scene.TABLE_HALF
+    home = scene.HOME_POS
+    for ax, (name, eps, z) in zip(axes[0], panels):
+        ax.add_patch(plt.Rectangle((-tx - home[0], -ty - home[1]), 2 * tx, 2 * ty, fill=False, lw=1.5, color="saddlebrown",
+                                   label="table (true)"))
+        b = scene.BIN_POS[:2] - home[:2]
+        ax.add_patch(plt.Circle(b, scene.BIN_INNER_RADIUS, fill=False, color="goldenrod", lw=1.5, label="bin (true)"))
+        for e in range(min(max_traj, len(eps.lengths))):
+            s, n = eps.starts[e], eps.lengths[e]
+            rel = eps.ee_pos[s:s + n] - eps.ee_pos[s]
+            ax.plot(rel[:, 0], rel[:, 1], color="0.75", lw=0.8, label="true path" if e == 0 else None)
+            ax.plot(z[s:s + n, 0], z[s:s + n, 1], lw=1.0, label="E(o_t)" if e == 0 else None)
+        ax.plot(0, 0, "k*", ms=10, label="start pose (origin)")
+        ax.set_aspect("equal")
+        ax.set_title(name)
+        ax.set_xlabel("z_x (m)")
+        ax.set_ylabel("z_y (m)")
+    axes[0][0].legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    tmp = path.with_name(f".{path.stem}.tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(path)
+    return path
+
+
+def diagnose_encoder(run: Path, data: list[Path], out: Path | None = None) -> dict[str, Any]:
+    encoder, _ = load_model(run, "encoder")
+    out = Path(out or run)
+    out.mkdir(parents=True, exist_ok=True)
+    result: dict[str, Any] = {"run": str(run), "datasets": {}}
+    panels = []
+    for path in data:
+        with open_dataset(path) as ds:
+            if ds.image_shape[0] != encoder.cfg.image_size:
+                raise ValueError(f"{path}: images are {ds.image_shape[0]} px but the encoder expects "
+                                 f"{encoder.cfg.image_size} px; collect data with --image-size {encoder.cfg.image_size}")
+            names = ds.valid if ds.kind == "explore" else ds.episodes  # demos were never seen by E
+            eps = FlatEpisodes.load(ds, names)
+            key = f"{ds.kind}:{ds.task}" if ds.kind == "demos" else "explore (valid episodes)"
+        m, z = measure(encoder, eps)
+        result["datasets"][key] = {"path": str(path), **m}
+        if ds.kind == "demos":
+            panels.append((f"{ds.task} demonstrations", eps, z))
+    if panels:
+        result["latent_map"] = str(plot_latent_map(out / "latent_map.png", panels))
+    write_json(out / "diagnostics.json", result)
+    return result
+
+
+def run_diagnose(cfg: DiagnoseEncoderConfig) -> None:
+    import json
+
+    print(json.dumps(diagnose_encoder(cfg.run, list(cfg.data), cfg.out), indent=2))

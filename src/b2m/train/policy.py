@@ -1,0 +1,82 @@
+"""``b2m train policy``: behaviour cloning on demonstrations (optionally with shifted actions)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from b2m.config import TrainPolicyConfig, to_json_dict
+from b2m.data import open_dataset
+from b2m.data.arrays import FlatEpisodes
+from b2m.models.policy import BCPolicy, PolicyConfig, bc_loss
+from b2m.train.common import Loop, fit, prepare_run_dir, seed_everything, set_threads
+
+
+def shifted_pairs(eps: FlatEpisodes, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """(image index, action index) pairs: image t with the action k steps later, same episode."""
+    img, act = [], []
+    for s, n in zip(eps.starts, eps.lengths):
+        t = np.arange(s, s + n - k)
+        img.append(t)
+        act.append(t + k)
+    return np.concatenate(img), np.concatenate(act)
+
+
+def random_shift(x: torch.Tensor, pad: int, rng: np.random.Generator) -> torch.Tensor:
+    """DrQ-style augmentation: pad by replication, crop back at a random offset per image."""
+    if pad == 0:
+        return x
+    B, _, H, W = x.shape
+    xp = F.pad(x, (pad,) * 4, mode="replicate")
+    dx, dy = rng.integers(0, 2 * pad + 1, B), rng.integers(0, 2 * pad + 1, B)
+    return torch.stack([xp[b, :, dy[b]:dy[b] + H, dx[b]:dx[b] + W] for b in range(B)]).contiguous(
+        memory_format=torch.channels_last)
+
+
+def run(cfg: TrainPolicyConfig) -> dict[str, Any]:
+    set_threads()
+    seed_everything(cfg.seed)
+    prepare_run_dir(cfg.out, cfg.resume, cfg.overwrite)
+    with open_dataset(cfg.data) as ds:
+        train, valid = FlatEpisodes.load(ds, ds.train), FlatEpisodes.load(ds, ds.valid)
+        size, task = ds.image_shape[0], ds.task
+    ti, ta = shifted_pairs(train, cfg.shift_actions)
+    vi, va = shifted_pairs(valid, cfg.shift_actions)
+    model = BCPolicy(PolicyConfig(image_size=size, backbone=cfg.backbone, use_gripper=cfg.use_gripper))
+    if cfg.pretrained is not None:
+        model.backbone.load_torchvision_weights(cfg.pretrained)
+    sample = train.to_float(np.linspace(0, len(train.images) - 1, min(512, len(train.images))).astype(int))
+    model.set_normalizer(train.actions[ta, :3], sample)
+    model = model.to(memory_format=torch.channels_last)
+
+    def batch(rng: np.random.Generator):
+        k = rng.integers(0, len(ti), cfg.batch_size)
+        x = random_shift(train.to_float(ti[k]), cfg.augment_shift, rng)
+        return x, train.gripper[ti[k]], train.actions[ta[k]]
+
+    def loss(b):
+        x, g, a = b
+        return bc_loss(model, model(x, g), a, cfg.xyz_weight, cfg.gripper_weight, cfg.gripper_loss)
+
+    def evaluate():
+        logs: dict[str, float] = {"xyz_mse": 0.0, "gripper": 0.0}
+        total = 0.0
+        for s in range(0, len(vi), 512):
+            i, j = vi[s:s + 512], va[s:s + 512]
+            l, lg = bc_loss(model, model(valid.to_float(i), valid.gripper[i]), valid.actions[j],
+                            cfg.xyz_weight, cfg.gripper_weight, cfg.gripper_loss)
+            w = len(i) / len(vi)
+            total += float(l) * w
+            for k in logs:
+                logs[k] += lg[k] * w
+        return total, logs
+
+    train_cfg = {**to_json_dict(cfg), "image_size": size, "task": task}
+    loop = Loop("policy", model, train_cfg, batch, loss, evaluate)
+    metrics = fit(loop, cfg.out, cfg.steps, cfg.lr, cfg.eval_every, cfg.resume, desc=f"train policy ({cfg.backbone})")
+    print(f"policy: best valid loss {metrics['best_valid']:.4f} at step {metrics['best_step']} "
+          f"({metrics['train_time_s']:.0f} s)")
+    return metrics
