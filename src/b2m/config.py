@@ -83,8 +83,8 @@ class CollectExploreConfig:
 
     episodes: int = 6
     """Exploration episodes (the paper: 6 trajectories)."""
-    steps_per_episode: int = 300
-    """Steps per episode: 6 x 300 = 1800 steps, at least the paper's 1741."""
+    steps_per_episode: int = 800
+    """Steps per episode: 6 x 800 = 4800 steps. The paper had 1741; more data measured better (README)."""
     seed: int = 0
     """Seed of the run."""
     out: Path = Path("data/explore.hdf5")
@@ -146,7 +146,7 @@ class TrainEncoderConfig:
     """Exploration dataset (from `b2m collect explore`)."""
     out: Path = Path("runs/encoder")
     """Run folder."""
-    steps: int = 4000
+    steps: int = 3000
     """Optimiser steps."""
     batch_size: int = 64
     """Transition pairs per step (the paper: 64)."""
@@ -241,7 +241,9 @@ class TrainDensityConfig:
     steps: int = 3000
     """Optimiser steps."""
     batch_size: int = 64
-    """Samples per step (the authors: 64)."""
+    """(o_0, g, z) samples per step (the authors: 64)."""
+    steps_per_episode: int = 4
+    """A batch holds batch_size / steps_per_episode episodes, this many steps each: the trunk runs once per o_0."""
     lr: float = 5e-4
     """Adam learning rate (the authors: 1e-4; see the README)."""
     n_components: int = 10
@@ -263,6 +265,8 @@ class TrainDensityConfig:
 
     def __post_init__(self) -> None:
         _check_train(self.steps, self.batch_size, self.lr, self.eval_every)
+        if not 1 <= self.steps_per_episode <= self.batch_size:
+            raise ValueError(f"--steps-per-episode must be in [1, --batch-size], got {self.steps_per_episode}")
         if self.n_components < 1:
             raise ValueError(f"--n-components must be >= 1, got {self.n_components}")
         if self.recon_weight < 0:
@@ -283,3 +287,88 @@ class DiagnoseEncoderConfig:
     """Datasets to measure on: explore data (its valid episodes) and/or demonstrations (all episodes)."""
     out: Path | None = None
     """Where to write diagnostics.json and the plot (default: the run folder)."""
+
+
+@dataclass(frozen=True)
+class PerturbationConfig:
+    """The authors' perturbation: a horizontal push with the gripper open, then a pause."""
+
+    start_step: int = 0
+    """Step at which the push begins."""
+    push_steps: int = 35
+    """Steps of pushing (the authors: 35)."""
+    magnitude: float = 0.10
+    """Total commanded push in metres (the authors: about 10 cm)."""
+    theta_low: float = 0.0
+    """Lower end of the push direction's angle in the table plane (radians)."""
+    theta_high: float = 1.5707963267948966
+    """Upper end (exclusive) of the angle (the authors: pi/2)."""
+    pause_steps: int = 9
+    """Steps of zero action after the push (the authors: 9)."""
+
+    def __post_init__(self) -> None:
+        if self.start_step < 0 or self.push_steps < 1 or self.pause_steps < 0:
+            raise ValueError("perturbation needs start_step >= 0, push_steps >= 1 and pause_steps >= 0")
+        if not self.magnitude > 0:
+            raise ValueError(f"perturbation magnitude must be > 0 metres, got {self.magnitude}")
+        if not self.theta_low < self.theta_high:
+            raise ValueError(f"need theta_low < theta_high, got {self.theta_low}, {self.theta_high}")
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """Roll out a policy (BC, BC+recovery, or the scripted demonstrator) for seeded episodes under one condition."""
+
+    task: str = "pick-and-drop"
+    """Task name."""
+    policy: Path | None = None
+    """BC run folder; leave out and pass --expert to evaluate the scripted demonstrator."""
+    encoder: Path | None = None
+    """Encoder run folder (with --density: BC+recovery)."""
+    density: Path | None = None
+    """Density run folder (with --encoder: BC+recovery)."""
+    expert: bool = False
+    """Evaluate the scripted demonstrator (noise on) instead of a policy: the reference row."""
+    condition: str = "nominal"
+    """'nominal' or 'perturbed'."""
+    episodes: int = 100
+    """Number of seeded episodes."""
+    seed: int = 0
+    """Episode i uses env seed 1_000_000 + seed * 100003 + i (disjoint from the demonstrations' seeds)."""
+    out: Path = Path("results/eval.json")
+    """Summary JSON; per-episode records go to the same name with .jsonl."""
+    workers: int = field(default_factory=lambda: __import__("os").cpu_count() or 1)
+    """Worker processes (spawned). Results do not depend on it."""
+    perturbation: PerturbationConfig = field(default_factory=PerturbationConfig)
+    """Perturbation protocol (used when --condition perturbed)."""
+    recovery_mode: str = "log-unit"
+    """'log-unit' (authors' code) or 'density' (paper's text)."""
+    gate_mode: str = "log"
+    """'log' (authors' code) or 'density' (paper's text)."""
+    eta: float | None = None
+    """Recovery step (m); default: calibrated median demonstration step."""
+    eps: float | None = None
+    """Gate offset; default: calibrated on held-out demonstrations."""
+    tau: float | None = None
+    """Gate temperature; default 0.5 for the log gate."""
+    solved_by: Path | None = None
+    """An earlier eval JSON (e.g. nominal BC): also report rates over the seeds it solved."""
+    record: int = 0
+    """Keep frames and traces of the first this many episodes (for videos and plots)."""
+
+    def __post_init__(self) -> None:
+        check_task(self.task)
+        if self.condition not in ("nominal", "perturbed"):
+            raise ValueError(f"--condition must be 'nominal' or 'perturbed', got {self.condition!r}")
+        if self.expert == (self.policy is not None):
+            raise ValueError("pass exactly one of --policy RUN or --expert")
+        if (self.encoder is None) != (self.density is None):
+            raise ValueError("pass both --encoder and --density for BC+recovery, or neither for plain BC")
+        if self.expert and self.encoder is not None:
+            raise ValueError("--expert takes no --encoder/--density")
+        if self.episodes < 1 or self.workers < 1:
+            raise ValueError("--episodes and --workers must be >= 1")
+        if self.recovery_mode not in ("log-unit", "density"):
+            raise ValueError(f"--recovery-mode must be 'log-unit' or 'density', got {self.recovery_mode!r}")
+        if self.gate_mode not in ("log", "density"):
+            raise ValueError(f"--gate-mode must be 'log' or 'density', got {self.gate_mode!r}")

@@ -88,6 +88,11 @@ def scene_xml(image_size: int = 64) -> str:
     <geom type="box" pos="-0.36 0.30 0.22" size="0.02 0.02 0.26" material="frame" contype="0" conaffinity="0"/>
     <geom type="box" pos="0.36 0.30 0.22" size="0.02 0.02 0.26" material="frame" contype="0" conaffinity="0"/>
     <geom type="box" pos="0 0.30 0.47" size="0.38 0.025 0.025" material="frame" contype="0" conaffinity="0"/>
+    <!-- A blob shadow under the gripper: a cheap stand-in for cast shadows (which cost ~45 ms
+         a frame). It gives the camera the height cue that real shadows give. -->
+    <body name="shadow" mocap="true" pos="0 0 0.0008">
+      <geom name="shadow" type="cylinder" size="0.022 0.0004" rgba="0.1 0.08 0.06 0.55" contype="0" conaffinity="0"/>
+    </body>
     <body name="bin" pos="{BIN_POS[0]} {BIN_POS[1]} 0">
         {_bin_walls()}
     </body>

@@ -114,18 +114,42 @@ class TabletopEnv(gym.Env):
     def object_speed(self) -> float:
         return float(np.linalg.norm(self.data.qvel[self._obj_vadr : self._obj_vadr + 3]))
 
-    def set_gripper_pos(self, pos: np.ndarray) -> None:
-        """Teleport the tip to ``pos`` (clipped to the workspace), at rest.
+    def teleport(self, ee_pos: np.ndarray, object_pos: np.ndarray | None = None, closed: bool | None = None) -> None:
+        """Put the tip at ``ee_pos`` (clipped to the workspace), at rest; optionally move the object and set the gripper.
 
-        For building off-distribution states in benchmarks and tests, never for policies.
+        For building off-distribution states in benchmarks and tests, never for policies. With
+        ``closed=True`` and the object between the fingers, the object is grasped.
         """
-        pos = np.clip(np.asarray(pos, float), scene.WORKSPACE_LOW, scene.WORKSPACE_HIGH)
-        self.data.qpos[self._grip_qadr] = pos
-        self.data.qvel[:] = 0.0
-        self.data.ctrl[:3] = pos
+        pos = np.clip(np.asarray(ee_pos, float), scene.WORKSPACE_LOW, scene.WORKSPACE_HIGH)
+        d = self.data
+        d.eq_active[self._weld] = 0
+        self._grasped = False
+        d.qpos[self._grip_qadr] = pos
+        if object_pos is not None:
+            d.qpos[self._obj_qadr : self._obj_qadr + 3] = object_pos
+            d.qpos[self._obj_qadr + 3 : self._obj_qadr + 7] = [1, 0, 0, 0]
+        d.qvel[:] = 0.0
+        d.ctrl[:3] = pos
         self._target = pos.copy()
         self._vel[:] = 0.0
-        mujoco.mj_forward(self.model, self.data)
+        if closed is not None and not self.gripper_forced_closed:
+            self._closed = bool(closed)
+            finger = 0.0 if closed else scene.FINGER_OPEN
+            d.qpos[self._finger_qadr] = finger
+            d.ctrl[3:5] = finger
+        mujoco.mj_forward(self.model, d)
+        if self._closed and not self.gripper_forced_closed and self._object_in_hand():
+            self._steps_since_close = 0
+            self._update_grasp()
+        self._place_shadow()
+
+    def observe(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """The current observation and info, e.g. after :meth:`teleport`."""
+        return self._obs(), self._info()
+
+    def set_gripper_pos(self, pos: np.ndarray) -> None:
+        """Teleport the tip only; see :meth:`teleport`."""
+        self.teleport(pos)
 
     # ----------------------------------------------------------------- gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -148,6 +172,7 @@ class TabletopEnv(gym.Env):
         self._ever_lifted = False
         self._t = 0
         mujoco.mj_forward(self.model, self.data)
+        self._place_shadow()
         return self._obs(), self._info()
 
     def step(self, action):
@@ -167,6 +192,7 @@ class TabletopEnv(gym.Env):
             self.data.ctrl[:3] = start + (self._target - start) * (k / _SUBSTEP_CHUNKS)
             mujoco.mj_step(self.model, self.data, nstep=n)
         self._update_grasp()
+        self._place_shadow()
         self._t += 1
         info = self._info()
         settled = self.object_speed < 0.02
@@ -191,6 +217,11 @@ class TabletopEnv(gym.Env):
             self._renderer = mujoco.Renderer(self.model, s, s)
         self._renderer.update_scene(self.data, camera="front")
         return self._renderer.render().copy()
+
+    def _place_shadow(self) -> None:
+        tip = self.data.site_xpos[self._tip]
+        self.data.mocap_pos[0] = [tip[0], tip[1], 0.0008]
+        mujoco.mj_kinematics(self.model, self.data)  # move the mocap geom before rendering
 
     def _obs(self) -> dict[str, np.ndarray]:
         return {

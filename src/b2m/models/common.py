@@ -30,15 +30,18 @@ def as_image_batch(images, image_size: int) -> torch.Tensor:
     return x.permute(0, 3, 1, 2).contiguous(memory_format=torch.channels_last)  # (B, 3, H, W)
 
 
-def trunk_strides(image_size: int, n_layers: int = 5, min_out: int = 3) -> list[int]:
+def trunk_strides(image_size: int, n_layers: int = 5, target: int = 6) -> list[int]:
     """Strides for the paper's 5 conv layers (k3, no padding), adapted to the image size.
 
-    At 224 px all five are stride 2 (224 -> 6). At 64 px that would end at 1x1, so the last
-    layers fall back to stride 1 to keep a spatial map of at least ``min_out``.
+    At 224 px the paper's five stride-2 layers end on a 6x6 map. A layer keeps stride 2
+    only while the map can still end at least ``target`` wide; at 64 px that gives
+    strides (2, 2, 1, 1, 1) and a 9x9 map, instead of a 1x1 map that would lose where
+    the gripper is.
     """
     strides, s = [], image_size
-    for _ in range(n_layers):
-        if (s - 3) // 2 + 1 >= min_out + 2 or (s - 3) // 2 + 1 >= 6:
+    for k in range(n_layers):
+        rest = n_layers - k - 1
+        if (s - 3) // 2 + 1 - 2 * rest >= target:
             strides.append(2)
             s = (s - 3) // 2 + 1
         else:

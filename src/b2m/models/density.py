@@ -51,12 +51,12 @@ class DensityNet(nn.Module):
         self.var_head = nn.Linear(cfg.hidden, n * d)
         self.logit_head = nn.Linear(cfg.hidden, n)
         if cfg.decoder:
+            # Three stride-2 ConvTranspose layers from the trunk's last map (9x9 at 64 px) to
+            # ~8x its size, then resized to the image; wider ones cost 30x more time on a CPU.
             self.decoder = nn.Sequential(
-                nn.ConvTranspose2d(cfg.last_channels, 64, 4, 2, 1), nn.ReLU(),
-                nn.ConvTranspose2d(64, 64, 4, 2, 1), nn.ReLU(),
-                nn.ConvTranspose2d(64, 32, 4, 2, 1), nn.ReLU(),
+                nn.ConvTranspose2d(cfg.last_channels, 32, 4, 2, 1), nn.ReLU(),
                 nn.ConvTranspose2d(32, 32, 4, 2, 1), nn.ReLU(),
-                nn.Conv2d(32, 3, 3, 1, 1),
+                nn.ConvTranspose2d(32, 3, 4, 2, 1),
             )
         # z is modelled as (z - z_mean) / z_scale: the latents span ~0.3 m, while the
         # ELU + 1 variance head starts near 1. Fitted on training latents, saved with the weights.
@@ -80,10 +80,14 @@ class DensityNet(nn.Module):
         var = (F.elu(self.var_head(h)) + 1 + 1e-5).clamp_min(self.cfg.var_floor).view(B, n, d)
         return means, var, self.logit_head(h)
 
-    def forward(self, o0: torch.Tensor, g: torch.Tensor) -> tuple[D.MixtureSameFamily, torch.Tensor | None]:
-        """o0: (B, 3, H, W) in [0, 1]; g: (B,) or (B, 1). Returns (mixture over normalised z, recon)."""
+    def forward(self, o0: torch.Tensor, g: torch.Tensor, repeat: int = 1) -> tuple[D.MixtureSameFamily, torch.Tensor | None]:
+        """o0: (B, 3, H, W) in [0, 1]; g: (B * repeat,). Returns (mixture over normalised z, recon of o0).
+
+        With ``repeat`` > 1 each o_0 conditions ``repeat`` consecutive entries of g (and of
+        the z later scored), so the trunk runs once per distinct first image.
+        """
         fmap = self.features(o0)
-        mix = make_mixture(*self.mixture_params(fmap, g))
+        mix = make_mixture(*self.mixture_params(fmap.repeat_interleave(repeat, 0), g))
         recon = None
         if self.cfg.decoder:
             recon = torch.sigmoid(F.interpolate(self.decoder(fmap), size=o0.shape[-2:], mode="bilinear", align_corners=False))
@@ -102,9 +106,9 @@ def make_mixture(means: torch.Tensor, var: torch.Tensor, logits: torch.Tensor) -
 
 
 def density_loss(net: DensityNet, o0: torch.Tensor, g: torch.Tensor, z: torch.Tensor,
-                 recon_weight: float) -> tuple[torch.Tensor, dict[str, float]]:
+                 recon_weight: float, repeat: int = 1) -> tuple[torch.Tensor, dict[str, float]]:
     """-mean log rho(E(o_t) | o_0, g) (z from a frozen E) + recon_weight * mean (o_0 - o0_hat)^2."""
-    mix, recon = net(o0, g)
+    mix, recon = net(o0, g, repeat)
     nll = -net.log_prob(mix, z).mean()
     rec = F.mse_loss(recon, o0) if recon is not None else torch.zeros(())
     return nll + recon_weight * rec, {"nll": float(nll), "recon": float(rec)}

@@ -82,7 +82,7 @@ class ResNet18(nn.Module):
 
 
 class SmallCNN(nn.Module):
-    """Four stride-2 conv blocks with batch norm, then a 4x4 map flattened.
+    """Four stride-2 conv layers with batch norm, then the 4x4 map flattened.
 
     Flattening (not global pooling) keeps where things are in the image, which is what a
     policy that must reach an object needs.
@@ -92,13 +92,12 @@ class SmallCNN(nn.Module):
 
     def __init__(self) -> None:
         super().__init__()
-        chans = [3, 32, 64, 128, 256]
+        chans = [3, 32, 64, 128, 128]
         layers: list[nn.Module] = []
         for cin, cout in zip(chans[:-1], chans[1:]):
-            layers += [nn.Conv2d(cin, cout, 3, 2, 1), nn.BatchNorm2d(cout), nn.ReLU(),
-                       nn.Conv2d(cout, cout, 3, 1, 1), nn.BatchNorm2d(cout), nn.ReLU()]
+            layers += [nn.Conv2d(cin, cout, 3, 2, 1), nn.BatchNorm2d(cout), nn.ReLU()]
         self.net = nn.Sequential(*layers)
-        self.squeeze = nn.Sequential(nn.Conv2d(256, 32, 1), nn.ReLU())
+        self.squeeze = nn.Sequential(nn.Conv2d(128, 32, 1), nn.ReLU())
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         f = self.squeeze(F.adaptive_avg_pool2d(self.net(x), 4))  # (B, 32, 4, 4)

@@ -92,7 +92,7 @@ class RecoveryPolicy:
         lp = density.log_prob(mix, z.unsqueeze(0))[0]
         (g,) = torch.autograd.grad(lp, z)
         g = g.numpy().astype(np.float64)
-        log_rho = float(lp)
+        log_rho = float(lp.detach())
         norm = float(np.linalg.norm(g))
         if not np.isfinite(g).all() or norm < 1e-12:
             return np.zeros(3), log_rho, True

@@ -74,7 +74,7 @@ def _restore_optimizer(opt: torch.optim.Optimizer, tensors: dict[str, torch.Tens
 
 def fit(loop: Loop, out: Path, steps: int, lr: float, eval_every: int, resume: bool = False,
         desc: str = "train") -> dict[str, Any]:
-    """Train ``loop.model`` with Adam for ``steps`` steps, keeping the best model on validation."""
+    """Train ``loop.model`` with Adam (cosine-decayed lr) for ``steps`` steps, keeping the best on validation."""
     out = Path(out)
     model = loop.model
     opt = torch.optim.Adam(model.parameters(), lr=lr)
@@ -113,6 +113,8 @@ def fit(loop: Loop, out: Path, steps: int, lr: float, eval_every: int, resume: b
             seed = loop.train_cfg.get("seed", 0)
             batch = loop.batch(np.random.default_rng([seed, step]))
             loss, logs = loop.loss(batch)
+            for group in opt.param_groups:
+                group["lr"] = cosine_lr(lr, step, steps)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -126,6 +128,12 @@ def fit(loop: Loop, out: Path, steps: int, lr: float, eval_every: int, resume: b
                 checkpoint(step)
     # The model in memory is the last one; callers that need the best reload it from disk.
     return metrics
+
+
+def cosine_lr(lr: float, step: int, steps: int, final_fraction: float = 0.1) -> float:
+    """Cosine decay from ``lr`` to ``final_fraction * lr`` over the run (a function of the step, so resumable)."""
+    c = 0.5 * (1 + np.cos(np.pi * min(step, steps) / steps))
+    return lr * (final_fraction + (1 - final_fraction) * c)
 
 
 def seed_everything(seed: int) -> None:

@@ -67,13 +67,18 @@ def run(cfg: TrainDensityConfig) -> dict[str, Any]:
     net = net.to(memory_format=torch.channels_last)
     first = torch.as_tensor(train.first_index)
 
+    n_ep = max(1, cfg.batch_size // cfg.steps_per_episode)
+
     def batch(rng: np.random.Generator):
-        k = rng.integers(0, len(z_train), cfg.batch_size)
-        return train.to_float(first[k]), train.gripper[k, 0], z_train[k]
+        # n_ep episodes x steps_per_episode steps: the trunk runs once per distinct o_0.
+        e = rng.integers(0, len(train.lengths), n_ep)
+        t = (rng.random((n_ep, cfg.steps_per_episode)) * train.lengths[e, None]).astype(int)
+        k = (train.starts[e, None] + t).reshape(-1)
+        return train.to_float(train.starts[e]), train.gripper[k, 0], z_train[k]
 
     def loss(b):
         o0, g, z = b
-        return density_loss(net, o0, g, z, cfg.recon_weight)
+        return density_loss(net, o0, g, z, cfg.recon_weight, repeat=cfg.steps_per_episode)
 
     def evaluate():
         nll = -float(log_rho(net, valid, z_valid).mean())

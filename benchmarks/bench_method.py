@@ -1,0 +1,70 @@
+"""Issue 3 figures for trained runs: encoder accuracy, OOD AUROC, recovery alone, act() latency.
+
+    python benchmarks/bench_method.py --task pick-and-drop --data data/pick-and-drop.hdf5 \\
+        --encoder runs/encoder --policy runs/bc-pick-and-drop --density runs/density-pick-and-drop \\
+        --explore data/explore.hdf5 --out benchmarks/results/method-pick-and-drop.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import b2m
+from b2m.data import open_dataset
+from b2m.envs import make_env
+from b2m.evaluate.offmanifold import ood_auroc, recovery_alone
+from b2m.train.diagnostics import diagnose_encoder
+
+
+def latency(policy, task: str, n: int = 300) -> dict[str, float]:
+    env = make_env(task)
+    obs, _ = env.reset(seed=0)
+    policy.reset(obs)
+    for _ in range(20):
+        policy.act(obs)
+    times = []
+    for _ in range(n):
+        t = time.perf_counter()
+        policy.act(obs)
+        times.append((time.perf_counter() - t) * 1000)
+    return {"median_ms": float(np.median(times)), "p99_ms": float(np.percentile(times, 99))}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--task", default="pick-and-drop")
+    p.add_argument("--data", type=Path, default=Path("data/pick-and-drop.hdf5"))
+    p.add_argument("--explore", type=Path, default=Path("data/explore.hdf5"))
+    p.add_argument("--encoder", type=Path, default=Path("runs/encoder"))
+    p.add_argument("--policy", type=Path, default=Path("runs/bc-pick-and-drop"))
+    p.add_argument("--density", type=Path, default=Path("runs/density-pick-and-drop"))
+    p.add_argument("--probes", type=int, default=100)
+    p.add_argument("--out", type=Path, default=None)
+    a = p.parse_args()
+    torch.set_num_threads(2)
+    r: dict = {"task": a.task}
+    r["encoder"] = diagnose_encoder(a.encoder, [a.explore, a.data], a.encoder)["datasets"]
+    aug = b2m.load_policy(a.policy, encoder=a.encoder, density=a.density)
+    r["calibration"] = {"eps": aug.gate.eps, "tau": aug.gate.tau, "eta": aug.recovery.eta}
+    with open_dataset(a.data) as ds:
+        r["ood"] = ood_auroc(aug, ds, n=2 * a.probes)
+        print("ood", r["ood"], flush=True)
+        r["recovery_alone"] = recovery_alone(aug, ds, n=a.probes)
+        print("recovery", r["recovery_alone"], flush=True)
+    bc = b2m.load_policy(a.policy)
+    r["latency"] = {"bc": latency(bc, a.task), "bc_recovery": latency(aug, a.task)}
+    r["latency"]["ratio_median"] = r["latency"]["bc_recovery"]["median_ms"] / r["latency"]["bc"]["median_ms"]
+    out = a.out or Path(f"benchmarks/results/method-{a.task}.json")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(r, indent=2))
+    print(json.dumps(r, indent=2))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,117 @@
+"""Off-manifold probes: the density as an OOD detector, and recovery alone (BC off).
+
+Both start from held-out demonstration states, rebuilt in the env: the episode's seed
+gives the same object placement and so the same o_0; the gripper is then teleported to the
+demonstrated position (in-distribution) or 5-15 cm away from it (displaced).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from b2m.data import Dataset
+from b2m.envs import make_env, scene
+from b2m.recovery import AugmentedPolicy
+
+
+@dataclass(frozen=True)
+class ProbeState:
+    seed: int  # env seed of the demonstration episode (fixes o_0)
+    ee_pos: np.ndarray  # demonstrated tip position
+    object_pos: np.ndarray
+    closed: bool
+    offset: np.ndarray  # displacement applied (zeros for in-distribution)
+
+
+def sample_probe_states(ds: Dataset, n: int, rng: np.random.Generator, lo: float = 0.05, hi: float = 0.15,
+                        open_only: bool = False) -> list[tuple[ProbeState, ProbeState]]:
+    """n pairs (demonstrated state, same state displaced by lo..hi metres in a random 3-D direction)."""
+    eps = [ds.episode(name) for name in ds.valid]
+    pairs = []
+    while len(pairs) < n:
+        ep = eps[rng.integers(len(eps))]
+        t = int(rng.integers(len(ep)))
+        closed = bool(ep.gripper[t, 0] >= 0.5)
+        if open_only and closed:
+            continue
+        ee, obj = ep.ee_pos[t].astype(float), ep.object_pos[t].astype(float)
+        for _ in range(100):
+            d = rng.normal(size=3)
+            d *= rng.uniform(lo, hi) / np.linalg.norm(d)
+            target = ee + d
+            if np.all(target >= scene.WORKSPACE_LOW) and np.all(target <= scene.WORKSPACE_HIGH):
+                break
+        else:
+            continue
+        seed = int(ep.attrs["seed"])
+        # A held object moves with the gripper; a resting one stays where it is.
+        carried = closed and np.linalg.norm(obj[:2] - ee[:2]) < 0.02 and obj[2] > scene.OBJECT_HALF_HEIGHT + 0.005
+        obj_displaced = obj + d if carried else obj
+        pairs.append((ProbeState(seed, ee, obj, closed, np.zeros(3)), ProbeState(seed, target, obj_displaced, closed, d)))
+    return pairs
+
+
+def _place(env, st: ProbeState):
+    first, _ = env.reset(seed=st.seed)
+    env.teleport(st.ee_pos, st.object_pos, closed=st.closed)
+    obs, info = env.observe()
+    return first, obs, info
+
+
+def auroc(pos: np.ndarray, neg: np.ndarray) -> float:
+    """P(score of an in-distribution state > score of a displaced one), ties counting half."""
+    pos, neg = np.asarray(pos, float), np.asarray(neg, float)
+    allv = np.concatenate([pos, neg])
+    order = allv.argsort(kind="mergesort")
+    ranks = np.empty(len(allv))
+    ranks[order] = np.arange(1, len(allv) + 1)
+    for v in np.unique(allv):  # average ranks of ties
+        m = allv == v
+        ranks[m] = ranks[m].mean()
+    return float((ranks[: len(pos)].sum() - len(pos) * (len(pos) + 1) / 2) / (len(pos) * len(neg)))
+
+
+def ood_auroc(policy: AugmentedPolicy, ds: Dataset, n: int = 200, seed: int = 0) -> dict[str, Any]:
+    env = make_env(ds.task, **ds.env_kwargs)
+    rng = np.random.default_rng(seed)
+    scores: dict[str, list[float]] = {"in": [], "out": []}
+    for a, b in sample_probe_states(ds, n, rng):
+        for key, st in (("in", a), ("out", b)):
+            first, obs, _ = _place(env, st)
+            policy.reset(first)
+            scores[key].append(policy.act(obs)[1]["log_rho"])
+    env.close()
+    return {"auroc": auroc(scores["in"], scores["out"]), "pairs": n,
+            "log_rho_in_median": float(np.median(scores["in"])), "log_rho_out_median": float(np.median(scores["out"]))}
+
+
+def manifold_points(ds: Dataset) -> np.ndarray:
+    return np.concatenate([ds.episode(n).ee_pos for n in ds.episodes])
+
+
+def recovery_alone(policy: AugmentedPolicy, ds: Dataset, n: int = 100, steps: int = 30, radius: float = 0.02,
+                   seed: int = 0) -> dict[str, Any]:
+    """Follow pi_R alone for ``steps`` steps from displaced states; success = within ``radius`` of the manifold."""
+    env = make_env(ds.task, **ds.env_kwargs)
+    manifold = manifold_points(ds)
+    rng = np.random.default_rng(seed)
+    d0, d1, flags = [], [], 0
+    for _, st in sample_probe_states(ds, n, rng):
+        first, obs, info = _place(env, st)
+        policy.reset(first)
+        d0.append(np.linalg.norm(manifold - info["ee_pos"], axis=1).min())
+        for _ in range(steps):
+            _, pinfo = policy.act(obs)
+            flags += pinfo["zero_gradient"]
+            a = np.r_[np.clip(pinfo["recovery_action"], -0.025, 0.025), float(st.closed)].astype(np.float32)
+            obs, _, term, trunc, info = env.step(a)
+        d1.append(np.linalg.norm(manifold - info["ee_pos"], axis=1).min())
+    env.close()
+    d0, d1 = np.array(d0), np.array(d1)
+    return {"success_rate": float((d1 <= radius).mean()), "starts": n,
+            "within_radius_at_start": float((d0 <= radius).mean()), "steps": steps, "radius_m": radius,
+            "start_distance_cm_median": float(np.median(d0) * 100), "final_distance_cm_median": float(np.median(d1) * 100),
+            "final_distance_cm_p90": float(np.percentile(d1, 90) * 100), "zero_gradient_steps": int(flags)}

@@ -1,0 +1,211 @@
+"""Seeded evaluation rollouts under the nominal and perturbed conditions, in worker processes.
+
+Every episode is a pure function of (config, episode index): workers only change how fast
+the results come, never what they are. Torch runs single-threaded in every worker, so the
+numbers do not depend on the thread count either.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing as mp
+import os
+import time
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from b2m.config import EvalConfig, PerturbationConfig, to_json_dict
+from b2m.envs import make_env
+
+EVAL_SEED_BASE = 1_000_000
+
+
+def eval_seed(seed: int, i: int) -> int:
+    return EVAL_SEED_BASE + seed * 100_003 + i
+
+
+def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """Wilson score interval for k successes in n trials (95% by default)."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def perturbation_action(p: PerturbationConfig, theta: float, t: int) -> np.ndarray | None:
+    """The action that replaces the policy's at step t, or None when the policy is in control."""
+    if t < p.start_step:
+        return None
+    k = t - p.start_step
+    if k < p.push_steps:
+        step = p.magnitude / p.push_steps
+        return np.array([step * math.cos(theta), step * math.sin(theta), 0.0, 0.0], np.float32)
+    if k < p.push_steps + p.pause_steps:
+        return np.zeros(4, np.float32)
+    return None
+
+
+def _make_agent(cfg: EvalConfig):
+    """The thing that acts: a policy from run folders, or the scripted demonstrator."""
+    if cfg.expert:
+        return None
+    from b2m.recovery import GateConfig, RecoveryConfig, load_policy
+
+    return load_policy(cfg.policy, encoder=cfg.encoder, density=cfg.density,
+                       recovery=RecoveryConfig(mode=cfg.recovery_mode, eta=cfg.eta),
+                       gate=GateConfig(mode=cfg.gate_mode, eps=cfg.eps, tau=cfg.tau))
+
+
+def run_episode(cfg: EvalConfig, i: int, agent=None, env=None, manifold: np.ndarray | None = None) -> dict[str, Any]:
+    from b2m.experts import make_expert
+
+    seed = eval_seed(cfg.seed, i)
+    rng = np.random.default_rng([cfg.seed, i, 7])
+    p = cfg.perturbation
+    theta = float(rng.uniform(p.theta_low, p.theta_high)) if cfg.condition == "perturbed" else None
+    obs, info = env.reset(seed=seed)
+    expert = make_expert(cfg.task, seed=seed) if cfg.expert else None
+    if expert is not None:
+        expert.reset(info)
+    else:
+        agent.reset(obs)
+    record = i < cfg.record
+    frames, trace = [], {"rho_bar": [], "dist": [], "perturbed": []}
+    rho_bars, grasp = [], False
+    t, done, push_disp = 0, False, None
+    start_ee = info["ee_pos"].copy()
+    while not done:
+        forced = perturbation_action(p, theta, t) if theta is not None else None
+        rho_bar = None
+        if expert is not None:
+            a = expert.act(info)  # the demonstrator also watches during the push, then resumes
+        else:
+            a, pinfo = agent.act(obs)
+            rho_bar = pinfo.get("rho_bar")
+        if forced is not None:
+            a = forced
+        elif rho_bar is not None:
+            rho_bars.append(rho_bar)
+        if record:
+            frames.append(obs["image"])
+            trace["rho_bar"].append(rho_bar)
+            trace["perturbed"].append(forced is not None)
+            if manifold is not None:
+                trace["dist"].append(float(np.linalg.norm(manifold - info["ee_pos"], axis=1).min()))
+        obs, _, term, trunc, info = env.step(a)
+        if theta is not None and t == p.start_step + p.push_steps - 1:
+            push_disp = (info["ee_pos"] - start_ee).tolist()
+        t += 1
+        done = term or trunc
+    rec: dict[str, Any] = {"episode": i, "seed": seed, "length": t, "success": bool(info["success"])}
+    if cfg.task == "pick-and-drop":
+        rec["grasp_success"] = bool(info["grasp_success"])
+        rec["drop_success"] = bool(info["drop_success"])
+    if theta is not None:
+        rec["theta"] = theta
+        rec["push_displacement"] = push_disp
+    if rho_bars:
+        rec["rho_bar_mean"] = float(np.mean(rho_bars))
+        rec["rho_bar_min"] = float(np.min(rho_bars))
+    if record:
+        rec["frames"] = np.stack(frames)
+        rec["trace"] = trace
+    return rec
+
+
+# --------------------------------------------------------------- worker processes
+_W: dict[str, Any] = {}
+
+
+def _worker_init(cfg: EvalConfig, manifold) -> None:
+    import torch
+
+    torch.set_num_threads(1)
+    _W["cfg"], _W["manifold"] = cfg, manifold
+    _W["agent"] = agent = _make_agent(cfg)
+    size = agent.bc.cfg.image_size if agent is not None else 64
+    _W["env"] = make_env(cfg.task, image_size=size)
+
+
+def _worker_run(i: int) -> dict[str, Any]:
+    return run_episode(_W["cfg"], i, _W["agent"], _W["env"], _W["manifold"])
+
+
+def run_episodes(cfg: EvalConfig, manifold: np.ndarray | None = None) -> list[dict[str, Any]]:
+    n = cfg.episodes
+    desc = f"eval {cfg.task} {cfg.condition} {'expert' if cfg.expert else ('bc+r' if cfg.encoder else 'bc')}"
+    if cfg.workers == 1:
+        _worker_init(cfg, manifold)
+        return [_worker_run(i) for i in tqdm(range(n), desc=desc, unit="ep")]
+    ctx = mp.get_context("spawn")  # forking after a GL context exists hangs the child
+    with ctx.Pool(min(cfg.workers, n), initializer=_worker_init, initargs=(cfg, manifold)) as pool:
+        out = list(tqdm(pool.imap(_worker_run, range(n)), total=n, desc=desc, unit="ep"))
+    return sorted(out, key=lambda r: r["episode"])
+
+
+def summarize(cfg: EvalConfig, records: list[dict[str, Any]], solved: set[int] | None = None) -> dict[str, Any]:
+    keys = ["grasp_success", "drop_success"] if cfg.task == "pick-and-drop" else ["success"]
+    names = {"grasp_success": "grasp", "drop_success": "drop", "success": "complete"}
+
+    def rates(recs):
+        out = {}
+        for k in keys:
+            s = sum(r[k] for r in recs)
+            lo, hi = wilson(s, len(recs))
+            out[names[k]] = {"rate": s / max(1, len(recs)), "successes": s, "n": len(recs), "ci95": [lo, hi]}
+        return out
+
+    summary: dict[str, Any] = {
+        "task": cfg.task, "condition": cfg.condition,
+        "method": "expert" if cfg.expert else ("bc+recovery" if cfg.encoder else "bc"),
+        "episodes": len(records), "rates": rates(records),
+        "mean_length": float(np.mean([r["length"] for r in records])),
+    }
+    rb = [r["rho_bar_mean"] for r in records if "rho_bar_mean" in r]
+    if rb:
+        mins = [r["rho_bar_min"] for r in records if "rho_bar_min" in r]
+        summary["rho_bar"] = {"mean": float(np.mean(rb)), "median_of_episode_means": float(np.median(rb)),
+                              "mean_of_episode_minima": float(np.mean(mins))}
+    if solved is not None:
+        sub = [r for r in records if r["seed"] in solved]
+        summary["rates_on_solved_seeds"] = rates(sub)
+        summary["solved_seeds"] = len(sub)
+    return summary
+
+
+def evaluate(cfg: EvalConfig, manifold: np.ndarray | None = None) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Run the episodes, write ``out`` (summary JSON) and ``out.jsonl`` (one record per episode)."""
+    from b2m.models.checkpoint import write_json
+
+    solved = None
+    if cfg.solved_by is not None:
+        if not Path(cfg.solved_by).exists():
+            raise FileNotFoundError(f"{cfg.solved_by}: no such eval file; run the nominal BC eval first")
+        ref = json.loads(Path(cfg.solved_by).read_text())
+        solved = set(ref["solved_seeds_list"])
+    t0 = time.perf_counter()
+    records = run_episodes(cfg, manifold)
+    wall = time.perf_counter() - t0
+    summary = summarize(cfg, records, solved)
+    summary["wall_s"] = wall
+    summary["env_steps_per_s"] = sum(r["length"] for r in records) / wall
+    summary["solved_seeds_list"] = [r["seed"] for r in records if r["success"]]
+    summary["config"] = to_json_dict(cfg)
+    out = Path(cfg.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    jsonl = out.with_suffix(".jsonl")
+    tmp = jsonl.with_name(f".{jsonl.name}.tmp{os.getpid()}")
+    with tmp.open("w") as f:
+        for r in records:
+            f.write(json.dumps({k: v for k, v in r.items() if k not in ("frames", "trace")}) + "\n")
+    os.replace(tmp, jsonl)
+    write_json(out, summary)
+    return summary, records

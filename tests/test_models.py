@@ -1,0 +1,188 @@
+import numpy as np
+import pytest
+import torch
+from torch import distributions as D
+
+from b2m.models.checkpoint import RunError, load_model, save_model
+from b2m.models.common import as_image_batch
+from b2m.models.density import DensityConfig, DensityNet, make_mixture
+from b2m.models.encoder import Encoder, EncoderConfig, equivariance_loss
+from b2m.models.policy import BCPolicy, PolicyConfig
+from b2m.recovery import Gate, GateConfig, RecoveryConfig, RecoveryPolicy
+
+
+def _images(b=2, s=64):
+    return torch.randint(0, 256, (b, s, s, 3), dtype=torch.uint8)
+
+
+def test_output_shapes():
+    x = as_image_batch(_images(), 64)
+    assert x.shape == (2, 3, 64, 64)
+    assert Encoder(EncoderConfig())(x).shape == (2, 3)
+    for backbone in ("cnn", "resnet18"):
+        assert BCPolicy(PolicyConfig(backbone=backbone))(x, torch.zeros(2, 1)).shape == (2, 4)
+    net = DensityNet(DensityConfig())
+    mix, recon = net(x, torch.tensor([0.0, 1.0]))
+    assert mix.batch_shape == (2,) and mix.event_shape == (3,)
+    assert mix.mixture_distribution.probs.shape == (2, 10)
+    assert recon.shape == x.shape
+    assert net.log_prob(mix, torch.zeros(2, 3)).shape == (2,)
+    for size in (96, 128):
+        xs = as_image_batch(_images(1, size), size)
+        assert Encoder(EncoderConfig(image_size=size))(xs).shape == (1, 3)
+
+
+def test_one_component_mdn_equals_normal():
+    mu, var = torch.tensor([[[0.1, -0.2, 0.3]]]), torch.tensor([[[0.5, 1.5, 0.2]]])
+    mix = make_mixture(mu, var, torch.zeros(1, 1))
+    z = torch.tensor([[0.3, 0.1, -0.4]])
+    ref = D.Independent(D.Normal(mu[0, 0], var[0, 0].sqrt()), 1).log_prob(z[0])
+    assert torch.allclose(mix.log_prob(z)[0], ref, atol=1e-6)
+
+
+def _toy_density(seed=0):
+    torch.manual_seed(seed)
+    net = DensityNet(DensityConfig(image_size=64, decoder=False)).double()
+    x = as_image_batch(_images(1), 64).double()
+    mix, _ = net(x, torch.ones(1, dtype=torch.float64))
+    return net, mix
+
+
+def test_autograd_gradient_matches_finite_differences():
+    net, mix = _toy_density()
+    z = torch.tensor([0.05, -0.02, 0.03], dtype=torch.float64, requires_grad=True)
+    lp = net.log_prob(mix, z.unsqueeze(0))[0]
+    (g,) = torch.autograd.grad(lp, z)
+    h = 1e-6
+    fd = torch.zeros(3, dtype=torch.float64)
+    with torch.no_grad():
+        for k in range(3):
+            e = torch.zeros(3, dtype=torch.float64)
+            e[k] = h
+            fd[k] = (net.log_prob(mix, (z + e).unsqueeze(0)) - net.log_prob(mix, (z - e).unsqueeze(0)))[0] / (2 * h)
+    assert torch.allclose(g, fd, rtol=1e-4, atol=1e-6)
+
+
+class _ToyNet:
+    """A DensityNet stand-in: log_prob of a fixed mixture in plain z units."""
+
+    def log_prob(self, mix, z):
+        return mix.log_prob(z)
+
+
+@pytest.mark.parametrize("mode", ["log-unit", "density"])
+def test_recovery_step_raises_log_rho(mode):
+    mu = torch.tensor([[[0.0, 0.0, 0.0], [0.1, 0.05, 0.0]]])
+    var = torch.full((1, 2, 3), 0.02**2)
+    mix = make_mixture(mu, var, torch.zeros(1, 2))
+    eta = 0.01 if mode == "log-unit" else 1e-8
+    rec = RecoveryPolicy(RecoveryConfig(mode=mode, eta=eta))
+    z = torch.tensor([0.03, 0.02, 0.01])
+    step, lp, degenerate = rec(_ToyNet(), mix, z)
+    assert not degenerate
+    after = float(mix.log_prob(torch.as_tensor(z.numpy() + step, dtype=torch.float32).unsqueeze(0))[0])
+    assert after > lp
+    if mode == "log-unit":
+        assert np.isclose(np.linalg.norm(step), eta)
+
+
+def test_zero_gradient_gives_zero_action():
+    mix = make_mixture(torch.zeros(1, 1, 3), torch.ones(1, 1, 3), torch.zeros(1, 1))
+    step, _, degenerate = RecoveryPolicy(RecoveryConfig(eta=0.01))(_ToyNet(), mix, torch.zeros(3))
+    assert degenerate and np.all(step == 0)
+
+
+@pytest.mark.parametrize("mode", ["log", "density"])
+def test_gate_is_monotone(mode):
+    gate = Gate(GateConfig(mode=mode), {"eps_log": 2.0, "eps_density": 5.0})
+    vals = [gate(v) for v in np.linspace(-20, 10, 200)]
+    assert all(b >= a for a, b in zip(vals, vals[1:]))
+    assert 0 <= vals[0] <= vals[-1] <= 1
+    assert gate(float("nan")) == 0.0
+
+
+def _dot_images(pos: np.ndarray, s: int = 32) -> torch.Tensor:
+    """Images of a bright dot at 2-D positions pos (N, 2) in [-1, 1]."""
+    yy, xx = np.mgrid[0:s, 0:s] / (s - 1) * 2 - 1
+    img = np.exp(-((xx[None] - pos[:, 0, None, None]) ** 2 + (yy[None] - pos[:, 1, None, None]) ** 2) / 0.02)
+    return torch.from_numpy(np.repeat(img[..., None], 3, -1)).float()  # (N, s, s, 3)
+
+
+def test_encoder_learns_equivariance_on_dots():
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    p = rng.uniform(-0.7, 0.7, (256, 2))
+    a = rng.uniform(-0.15, 0.15, (256, 2))
+    q = np.clip(p + a, -0.95, 0.95)
+    act = torch.from_numpy(np.c_[q - p, np.zeros(256)]).float()
+    x, x2 = as_image_batch(_dot_images(p), 32), as_image_batch(_dot_images(q), 32)
+    enc = Encoder(EncoderConfig(image_size=32))
+    opt = torch.optim.Adam(enc.parameters(), 1e-3)
+
+    def residual():
+        with torch.no_grad():
+            return float(equivariance_loss(enc(x), enc(x2), act))
+
+    before = residual()
+    for _ in range(300):
+        loss = equivariance_loss(enc(x), enc(x2), act)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert residual() < 0.25 * before
+
+
+def test_checkpoint_round_trip(tmp_path):
+    torch.manual_seed(0)
+    x = as_image_batch(_images(), 64)
+    models = {
+        "encoder": Encoder(EncoderConfig()),
+        "policy": BCPolicy(PolicyConfig()),
+        "density": DensityNet(DensityConfig()),
+    }
+    models["policy"].set_normalizer(torch.randn(10, 3) * 0.01)
+    for kind, m in models.items():
+        m.eval()
+        save_model(tmp_path / kind, kind, m, {"seed": 0})
+        m2, cfg = load_model(tmp_path / kind, kind)
+        assert cfg["kind"] == kind
+        with torch.no_grad():
+            if kind == "policy":
+                assert torch.equal(m(x, torch.ones(2, 1)), m2(x, torch.ones(2, 1)))
+            elif kind == "density":
+                a, b = m(x, torch.ones(2))[0], m2(x, torch.ones(2))[0]
+                z = torch.randn(2, 3)
+                assert torch.equal(a.log_prob(z), b.log_prob(z))
+            else:
+                assert torch.equal(m(x), m2(x))
+
+
+def test_bad_images_are_refused():
+    with pytest.raises(ValueError, match=r"expected \(B, 64, 64, 3\)"):
+        as_image_batch(np.zeros((2, 32, 32, 3), np.uint8), 64)
+    with pytest.raises(ValueError, match="dtype"):
+        as_image_batch(np.zeros((64, 64, 3), np.int32), 64)
+    bad = np.zeros((64, 64, 3), np.float32)
+    bad[3, 3, 0] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        as_image_batch(bad, 64)
+
+
+def test_bad_run_folders(tmp_path):
+    save_model(tmp_path / "enc", "encoder", Encoder(EncoderConfig()), {})
+    with pytest.raises(RunError, match="is a 'encoder' run, but a 'policy' run was expected"):
+        load_model(tmp_path / "enc", "policy")
+    (tmp_path / "enc" / "model.safetensors").unlink()
+    with pytest.raises(RunError, match="model.safetensors is missing"):
+        load_model(tmp_path / "enc", "encoder")
+    with pytest.raises(RunError, match="no such run folder"):
+        load_model(tmp_path / "nothing", "encoder")
+    (tmp_path / "junk").mkdir()
+    (tmp_path / "junk" / "config.json").write_text("{not json")
+    with pytest.raises(RunError, match="not valid JSON"):
+        load_model(tmp_path / "junk", "encoder")
+    save_model(tmp_path / "trunc", "encoder", Encoder(EncoderConfig()), {})
+    w = tmp_path / "trunc" / "model.safetensors"
+    w.write_bytes(w.read_bytes()[:100])
+    with pytest.raises(RunError, match="cannot be loaded"):
+        load_model(tmp_path / "trunc", "encoder")
