@@ -33,8 +33,15 @@ class Expert:
         xyz = self.noise(xyz)
         return np.array([*xyz, grip], np.float32)
 
+    min_speed: float = 0.0  # m per step; a decisive operator does not creep up on a goal
+
     def towards(self, ee: np.ndarray, goal: np.ndarray, gain: float | None = None) -> np.ndarray:
-        return np.clip((gain or self.gain) * (np.asarray(goal) - ee), -MAX_STEP, MAX_STEP)
+        err = np.asarray(goal) - ee
+        step = (gain or self.gain) * err
+        n, e = np.linalg.norm(step), np.linalg.norm(err)
+        if 0 < n < self.min_speed:
+            step *= min(self.min_speed, e) / n  # never past the goal
+        return np.clip(step, -MAX_STEP, MAX_STEP)
 
     # hooks
     def _reset(self, info: dict[str, Any]) -> None:

@@ -15,6 +15,7 @@ CARRY_Z = 0.13
 
 
 class PickAndDropExpert(Expert):
+    min_speed = 0.008
     def _reset(self, info: dict[str, Any]) -> None:
         self.phase = "approach"
         self.timer = 0
@@ -29,7 +30,7 @@ class PickAndDropExpert(Expert):
             return self.towards(ee, goal), 0.0
         if self.phase == "descend":
             goal = np.array([obj[0], obj[1], GRASP_Z])
-            if np.linalg.norm(goal - ee) < 0.006:
+            if ee[2] < GRASP_Z + 0.006 and np.linalg.norm((goal - ee)[:2]) < 0.008:
                 self.phase, self.timer = "close", 0
             return self.towards(ee, goal), 0.0
         if self.phase == "close":
