@@ -66,11 +66,23 @@ def test_resume_continues_to_more_steps(runs, tiny_demos, tmp_path):
     assert [v["step"] for v in m["valid"]] == [5, 10]
 
 
-def test_resumed_run_equals_uninterrupted(tiny_demos, tmp_path):
-    base = ["train", "policy", "--data", str(tiny_demos), "--eval-every", "4", "--batch-size", "8"]
-    assert main(base + ["--out", str(tmp_path / "a"), "--steps", "8"]) == 0
-    assert main(base + ["--out", str(tmp_path / "b"), "--steps", "4"]) == 0
-    assert main(base + ["--out", str(tmp_path / "b"), "--steps", "8", "--resume"]) == 0
+def test_resumed_run_equals_uninterrupted(tiny_demos, tmp_path, monkeypatch):
+    import b2m.train.policy as tp
+
+    base = ["train", "policy", "--data", str(tiny_demos), "--eval-every", "4", "--batch-size", "8", "--steps", "8"]
+    assert main(base + ["--out", str(tmp_path / "a")]) == 0
+    real, calls = tp.random_shift, {"n": 0}
+
+    def interrupt_at_step_6(*a, **k):
+        calls["n"] += 1
+        if calls["n"] == 6:
+            raise KeyboardInterrupt  # Ctrl-C after the step-4 checkpoint
+        return real(*a, **k)
+
+    monkeypatch.setattr(tp, "random_shift", interrupt_at_step_6)
+    assert main(base + ["--out", str(tmp_path / "b")]) == 130
+    monkeypatch.setattr(tp, "random_shift", real)
+    assert main(base + ["--out", str(tmp_path / "b"), "--resume"]) == 0
     a = (tmp_path / "a" / "last.safetensors").read_bytes()
     b = (tmp_path / "b" / "last.safetensors").read_bytes()
     assert a == b

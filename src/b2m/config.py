@@ -191,7 +191,7 @@ class TrainPolicyConfig:
     """Pair each image with the action this many steps later (the paper's shifted-actions run: 1)."""
     use_gripper: bool = True
     """Feed the gripper state to the policy."""
-    steps: int = 3000
+    steps: int = 2500
     """Optimiser steps."""
     batch_size: int = 64
     """Samples per step."""
@@ -199,12 +199,12 @@ class TrainPolicyConfig:
     """Adam learning rate."""
     xyz_weight: float = 1.0
     """Weight of the MSE on normalised xyz."""
-    gripper_weight: float = 0.1
+    gripper_weight: float = 1.0
     """Weight of the gripper loss."""
     gripper_loss: str = "bce"
     """'bce' or 'mse' on the gripper bit."""
-    augment_shift: int = 0
-    """Random-shift augmentation in pixels (0 = none, as in the paper)."""
+    augment_shift: int = 4
+    """Random-shift augmentation in pixels (the paper: none; 4 measured much better, see the README)."""
     eval_every: int = 250
     """Evaluate on the valid episodes (and keep the best) every this many steps."""
     seed: int = 0
@@ -238,7 +238,7 @@ class TrainDensityConfig:
     """Run folder of the trained encoder (kept frozen)."""
     out: Path = Path("runs/density-pick-and-drop")
     """Run folder."""
-    steps: int = 3000
+    steps: int = 2500
     """Optimiser steps."""
     batch_size: int = 64
     """(o_0, g, z) samples per step (the authors: 64)."""
@@ -372,3 +372,25 @@ class EvalConfig:
             raise ValueError(f"--recovery-mode must be 'log-unit' or 'density', got {self.recovery_mode!r}")
         if self.gate_mode not in ("log", "density"):
             raise ValueError(f"--gate-mode must be 'log' or 'density', got {self.gate_mode!r}")
+
+
+@dataclass(frozen=True)
+class ReproduceConfig:
+    """From nothing to the paper's Tables I and II: collect, train, evaluate, plot (cached stages)."""
+
+    out: Path = Path("results")
+    """Results folder (data, runs, evals, plots, videos, results.md/json, run.log)."""
+    preset: str = "paper"
+    """'paper' (the paper's data sizes, 100 trials per cell), 'quick' (~5 min) or 'smoke' (tiny, for CI)."""
+    seed: int = 0
+    """Seed of data collection, training and evaluation."""
+    force: bool = False
+    """Rerun every stage even if its cached output matches its config."""
+    workers: int = field(default_factory=lambda: __import__("os").cpu_count() or 1)
+    """Evaluation worker processes."""
+
+    def __post_init__(self) -> None:
+        if self.preset not in ("paper", "quick", "smoke"):
+            raise ValueError(f"--preset must be 'paper', 'quick' or 'smoke', got {self.preset!r}")
+        if self.workers < 1:
+            raise ValueError(f"--workers must be >= 1, got {self.workers}")

@@ -1,0 +1,262 @@
+"""``b2m reproduce``: the paper's experiments from nothing, as cached stages.
+
+Each stage (collect, train, eval) hashes its config together with the hashes of the stages
+it reads; a finished stage writes ``<output>.stage.json`` holding that hash and is skipped
+on a rerun unless ``--force``. A stage's outputs are written atomically, so an interrupted
+run resumes at the stage it was in.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import platform
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+import b2m
+from b2m import config as C
+from b2m.models.checkpoint import write_json
+
+PAPER = {  # Tables I and II of the paper (real robot, 20 trials each)
+    ("pick-and-drop", "nominal"): {"BC": {"grasp": 0.25, "drop": 0.25}, "BC+R": {"grasp": 0.70, "drop": 0.55}},
+    ("pick-and-drop", "shifted"): {"BC": {"grasp": 0.0, "drop": 0.0}, "BC+R": {"grasp": 0.70, "drop": 0.50}},
+    ("pick-and-drop", "perturbed"): {"BC": {"grasp": 0.30, "drop": 0.10}, "BC+R": {"grasp": 1.00, "drop": 0.70}},
+    ("push", "nominal"): {"BC": {"complete": 0.20}, "BC+R": {"complete": 0.25}},
+}
+
+
+@dataclass(frozen=True)
+class Preset:
+    explore_episodes: int
+    explore_steps: int
+    pick_demos: int
+    push_demos: int
+    encoder_steps: int
+    policy_steps: int
+    density_steps: int
+    eval_episodes: int
+    batch_size: int = 64
+    eval_every: int = 250
+    videos: int = 2
+
+
+PRESETS = {
+    "paper": Preset(6, 800, 120, 60, 3000, 2500, 2500, 100),
+    "quick": Preset(6, 300, 40, 20, 500, 500, 500, 20, eval_every=100),
+    "smoke": Preset(2, 30, 3, 2, 6, 6, 6, 2, batch_size=8, eval_every=6, videos=1),
+}
+
+
+class Pipeline:
+    def __init__(self, cfg: C.ReproduceConfig) -> None:
+        self.cfg, self.p = cfg, PRESETS[cfg.preset]
+        self.out = Path(cfg.out)
+        self.out.mkdir(parents=True, exist_ok=True)
+        for d in ("data", "runs", "evals", "plots", "videos"):
+            (self.out / d).mkdir(exist_ok=True)
+        self.log_path = self.out / "run.log"
+        self.hashes: dict[str, str] = {}
+
+    def log(self, msg: str) -> None:
+        line = f"{time.strftime('%Y-%m-%d %H:%M:%S')}  {msg}"
+        print(line, flush=True)
+        with self.log_path.open("a") as f:
+            f.write(line + "\n")
+
+    def stage(self, name: str, output: Path, cfg: Any, fn: Callable[[], Any], deps: tuple[str, ...] = ()) -> str:
+        """Run ``fn`` unless ``output`` was made by the same config (and the same upstream stages)."""
+        body = json.dumps({"config": C.to_json_dict(cfg), "deps": [self.hashes[d] for d in deps],
+                           "version": b2m.__version__}, sort_keys=True, default=str)
+        h = hashlib.sha256(body.encode()).hexdigest()[:16]
+        marker = output.with_name(output.name + ".stage.json")
+        if not self.cfg.force and marker.exists() and output.exists() and json.loads(marker.read_text())["hash"] == h:
+            self.log(f"[cached] {name} ({h})")
+        else:
+            marker.unlink(missing_ok=True)
+            t = time.perf_counter()
+            self.log(f"[run]    {name} ({h}) seed={self.cfg.seed}")
+            fn()
+            write_json(marker, {"hash": h, "stage": name, "wall_s": time.perf_counter() - t})
+            self.log(f"[done]   {name} in {time.perf_counter() - t:.1f} s")
+        self.hashes[name] = h
+        return h
+
+    # ------------------------------------------------------------------ stages
+    def collect(self) -> None:
+        from b2m.data.collect import collect_demos, collect_explore
+
+        p, s, d = self.p, self.cfg.seed, self.out / "data"
+        ex = C.CollectExploreConfig(episodes=p.explore_episodes, steps_per_episode=p.explore_steps, seed=s,
+                                    out=d / "explore.hdf5", overwrite=True)
+        self.stage("collect explore", ex.out, ex, lambda: collect_explore(ex))
+        for task, n in (("pick-and-drop", p.pick_demos), ("push", p.push_demos)):
+            c = C.CollectDemosConfig(task=task, episodes=n, seed=s, out=d / f"{task}.hdf5", overwrite=True)
+            self.stage(f"collect {task}", c.out, c, lambda c=c: collect_demos(c))
+
+    def train(self) -> None:
+        from b2m.train import density, encoder, policy
+
+        p, s, r, d = self.p, self.cfg.seed, self.out / "runs", self.out / "data"
+        common = dict(batch_size=p.batch_size, eval_every=p.eval_every, seed=s, overwrite=True)
+        enc = C.TrainEncoderConfig(data=d / "explore.hdf5", out=r / "encoder", steps=p.encoder_steps,
+                                   diagnose_data=(d / "pick-and-drop.hdf5", d / "push.hdf5"), **common)
+        self.stage("train encoder", enc.out / "model.safetensors", enc, lambda: encoder.run(enc),
+                   ("collect explore", "collect pick-and-drop", "collect push"))
+        for task in ("pick-and-drop", "push"):
+            shifts = (0, 1) if task == "pick-and-drop" else (0,)
+            for k in shifts:
+                name = f"bc-{task}" + ("-shift1" if k else "")
+                pc = C.TrainPolicyConfig(data=d / f"{task}.hdf5", out=r / name, steps=p.policy_steps, shift_actions=k,
+                                         **common)
+                self.stage(f"train {name}", pc.out / "model.safetensors", pc, lambda pc=pc: policy.run(pc),
+                           (f"collect {task}",))
+            dc = C.TrainDensityConfig(data=d / f"{task}.hdf5", encoder=r / "encoder", out=r / f"density-{task}",
+                                      steps=p.density_steps, **common)
+            self.stage(f"train density-{task}", dc.out / "model.safetensors", dc, lambda dc=dc: density.run(dc),
+                       (f"collect {task}", "train encoder"))
+
+    def cells(self) -> list[tuple[str, str, str, str]]:
+        """(task, row, method, condition) for every evaluated cell."""
+        out = []
+        for cond in ("nominal", "perturbed"):
+            for m in ("BC", "BC+R", "expert"):
+                out.append(("pick-and-drop", cond, m, cond))
+            for m in ("BC", "BC+R"):
+                out.append(("pick-and-drop", f"shifted-{cond}", m, cond))
+        for m in ("BC", "BC+R", "expert"):
+            out.append(("push", "nominal", m, "nominal"))
+        return out
+
+    def eval_cfg(self, task: str, row: str, method: str, cond: str, record: int = 0) -> C.EvalConfig:
+        r = self.out / "runs"
+        bc = r / (f"bc-{task}" + ("-shift1" if row.startswith("shifted") else ""))
+        kw: dict[str, Any] = dict(task=task, condition=cond, episodes=self.p.eval_episodes, seed=self.cfg.seed,
+                                  workers=self.cfg.workers, record=record,
+                                  out=self.out / "evals" / f"{task}-{row}-{method.replace('+', 'p')}.json")
+        if method == "expert":
+            return C.EvalConfig(expert=True, **kw)
+        if method == "BC+R":
+            kw.update(encoder=r / "encoder", density=r / f"density-{task}")
+        if cond == "perturbed":  # also report the rates over the seeds this policy solved nominally
+            kw["solved_by"] = self.out / "evals" / f"{task}-{row.replace('perturbed', 'nominal')}-BC.json"
+        return C.EvalConfig(policy=bc, **kw)
+
+    def evaluate(self) -> dict[str, dict]:
+        from b2m.data import open_dataset
+        from b2m.evaluate.offmanifold import manifold_points
+        from b2m.evaluate.rollout import evaluate
+
+        manifolds = {}
+        for task in ("pick-and-drop", "push"):
+            with open_dataset(self.out / "data" / f"{task}.hdf5") as ds:
+                manifolds[task] = manifold_points(ds)
+        results, self.recorded = {}, {}
+        for task, row, method, cond in self.cells():
+            rec = self.p.videos if (cond == "perturbed" and method != "expert") else 0
+            ec = self.eval_cfg(task, row, method, cond, record=rec)
+            deps = ("train encoder", f"train density-{task}",
+                    f"train bc-{task}" + ("-shift1" if row.startswith("shifted") else ""), f"collect {task}")
+            holder: dict[str, Any] = {}
+
+            def go(ec=ec, holder=holder, task=task):
+                holder["summary"], holder["records"] = evaluate(ec, manifolds[task])
+
+            self.stage(f"eval {task} {row} {method}", ec.out, ec, go, deps if method != "expert" else ())
+            results[(task, row, method)] = json.loads(ec.out.read_text())
+            if "records" in holder:
+                self.recorded[(task, row, method)] = [r for r in holder["records"] if "frames" in r]
+        return results
+
+    # ------------------------------------------------------------------ reporting
+    def figures(self, results) -> dict[str, str]:
+        import shutil
+
+        from b2m.data import open_dataset
+        from b2m.viz import plots
+
+        figs: dict[str, str] = {}
+        lm = self.out / "runs" / "encoder" / "latent_map.png"
+        if lm.exists():
+            shutil.copy(lm, self.out / "plots" / "latent_map.png")
+            figs["latent_map"] = "plots/latent_map.png"
+        r = self.out / "runs"
+        pol = b2m.load_policy(r / "bc-pick-and-drop", encoder=r / "encoder", density=r / "density-pick-and-drop")
+        with open_dataset(self.out / "data" / "pick-and-drop.hdf5") as ds:
+            ep = ds.episode(ds.valid[0] if ds.valid else ds.episodes[0])
+            allz = [ds.episode(n) for n in ds.episodes]
+        first = {"image": ep.image[0], "gripper": ep.gripper[0]}
+        heights = {}
+        for g in (0, 1):
+            zs = np.concatenate([e.ee_pos[e.gripper[:, 0] == g, 2] - e.ee_pos[0, 2] for e in allz])
+            heights[g] = float(np.median(zs)) if len(zs) else 0.0
+        figs["density_slice"] = str(plots.density_slice(pol, first, heights, self.out / "plots" / "density_slice.png")
+                                    .relative_to(self.out))
+        rows = []
+        for (task, row, method), s in results.items():
+            for metric, v in s["rates"].items():
+                if metric == "grasp":
+                    continue
+                rows.append({"label": f"{task[:4]} {row} {metric} {method}", **v})
+        figs["success_bars"] = str(plots.success_bars(rows, self.out / "plots" / "success.png").relative_to(self.out))
+        for row in ("perturbed", "shifted-perturbed"):
+            bc_eps = self._recorded("pick-and-drop", row, "BC", pol)
+            bcr_eps = self._recorded("pick-and-drop", row, "BC+R", pol)
+            if bc_eps and bcr_eps:
+                figs[f"traces_{row}"] = str(plots.traces(bc_eps, bcr_eps, self.out / "plots" / f"traces-{row}.png")
+                                            .relative_to(self.out))
+                for j, (a, b) in enumerate(zip(bc_eps, bcr_eps)):
+                    v = plots.side_by_side_video(a, b, self.out / "videos" / f"{row}-{j}-bc-vs-bcr.gif")
+                    figs[f"video_{row}_{j}"] = str(v.relative_to(self.out))
+        return figs
+
+    def _recorded(self, task: str, row: str, method: str, pol) -> list[dict]:
+        """Recorded episodes of a cell, re-run from their seeds if the cell came from cache."""
+        eps = self.recorded.get((task, row, method))
+        if eps is None:
+            from b2m.evaluate.rollout import run_episodes
+
+            ec = replace(self.eval_cfg(task, row, method, "perturbed", record=self.p.videos),
+                         episodes=self.p.videos, workers=1)
+            from b2m.data import open_dataset
+            from b2m.evaluate.offmanifold import manifold_points
+
+            with open_dataset(self.out / "data" / f"{task}.hdf5") as ds:
+                eps = run_episodes(ec, manifold_points(ds))
+        if method == "BC":  # BC has no gate; score its frames with the same encoder and density
+            for ep in eps:
+                pol.reset({"image": ep["frames"][0], "gripper": np.zeros(1, np.float32)})
+                ep["trace"]["rho_bar"] = [pol.act({"image": f, "gripper": np.zeros(1, np.float32)})[1]["rho_bar"]
+                                          for f in ep["frames"]]
+        return eps
+
+    def report(self, results, figs, wall: float) -> None:
+        from b2m.report import write_report
+
+        diag = json.loads((self.out / "runs" / "encoder" / "diagnostics.json").read_text())
+        dens = {t: json.loads((self.out / "runs" / f"density-{t}" / "metrics.json").read_text())["best_valid"]
+                for t in ("pick-and-drop", "push")}
+        calib = {t: json.loads((self.out / "runs" / f"density-{t}" / "config.json").read_text())["calibration"]
+                 for t in ("pick-and-drop", "push")}
+        write_report(self.out, self.cfg, results, PAPER, diag, dens, calib, figs, wall)
+
+
+def run(cfg: C.ReproduceConfig) -> None:
+    import torch
+
+    t0 = time.perf_counter()
+    pl = Pipeline(cfg)
+    pl.log(f"b2m {b2m.__version__} reproduce --preset {cfg.preset} --seed {cfg.seed} --workers {cfg.workers}; "
+           f"python {platform.python_version()}, torch {torch.__version__}, numpy {np.__version__}, "
+           f"mujoco {__import__('mujoco').__version__}")
+    pl.collect()
+    pl.train()
+    results = pl.evaluate()
+    figs = pl.figures(results)
+    wall = time.perf_counter() - t0
+    pl.report(results, figs, wall)
+    pl.log(f"wrote {pl.out / 'results.md'} and {pl.out / 'results.json'} in {wall:.0f} s")

@@ -1,0 +1,89 @@
+"""results.md and results.json of ``b2m reproduce``: the paper's tables beside ours."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from b2m.config import to_json_dict
+from b2m.models.checkpoint import write_json
+
+ROW_TITLES = {
+    "nominal": "Pick-and-drop",
+    "shifted-nominal": "Shifted actions pick-and-drop",
+    "perturbed": "Perturbed pick-and-drop",
+    "shifted-perturbed": "Shifted actions, perturbed (not in the paper)",
+}
+PAPER_ROW = {"nominal": "nominal", "shifted-nominal": "shifted", "perturbed": "perturbed"}
+
+
+def _cell(v: dict[str, Any] | None) -> str:
+    if v is None:
+        return "-"
+    lo, hi = v["ci95"]
+    return f"{100 * v['rate']:.0f}% [{100 * lo:.0f}, {100 * hi:.0f}]"
+
+
+def _solved(s: dict[str, Any]) -> str:
+    if "rates_on_solved_seeds" not in s:
+        return "-"
+    if s["solved_seeds"] == 0:
+        return "no seed solved by nominal BC"
+    return f"{_cell(s['rates_on_solved_seeds']['drop'])} of {s['solved_seeds']}"
+
+
+def _paper(paper, task, row, method, metric) -> str:
+    v = paper.get((task, PAPER_ROW.get(row, "")), {}).get(method, {}).get(metric)
+    return "-" if v is None else f"{100 * v:.0f}%"
+
+
+def write_report(out: Path, cfg, results: dict, paper: dict, diag: dict, density_nll: dict, calib: dict,
+                 figs: dict[str, str], wall: float) -> None:
+    lines = [f"# b2m reproduction (preset `{cfg.preset}`, seed {cfg.seed})", "",
+             "Ours: simulated MuJoCo tabletop, success rate with its 95% Wilson interval over "
+             f"{next(iter(results.values()))['episodes']} seeded episodes per cell. "
+             "Paper: real ABB YuMi, 20 trials per cell. `expert` is the scripted demonstrator "
+             "(an upper reference). Rates 'on solved seeds' count only the seeds that the nominal "
+             "BC policy solved, as the paper placed the object where BC succeeds.", "",
+             "## Table I: pick-and-drop", "",
+             "| condition | model | grasp (ours) | drop (ours) | grasp (paper) | drop (paper) | drop on solved seeds (ours) |",
+             "|---|---|---|---|---|---|---|"]
+    for row in ROW_TITLES:
+        for method in ("BC", "BC+R", "expert"):
+            s = results.get(("pick-and-drop", row, method))
+            if s is None:
+                continue
+            solved = s.get("rates_on_solved_seeds", {}).get("drop")
+            lines.append(f"| {ROW_TITLES[row]} | {method} | {_cell(s['rates']['grasp'])} | {_cell(s['rates']['drop'])} | "
+                         f"{_paper(paper, 'pick-and-drop', row, method, 'grasp')} | "
+                         f"{_paper(paper, 'pick-and-drop', row, method, 'drop')} | "
+                         f"{_solved(s)} |")
+    lines += ["", "## Table II: push", "", "| model | complete (ours) | complete (paper) |", "|---|---|---|"]
+    for method in ("BC", "BC+R", "expert"):
+        s = results.get(("push", "nominal", method))
+        if s is not None:
+            lines.append(f"| {method} | {_cell(s['rates']['complete'])} | {_paper(paper, 'push', 'nominal', method, 'complete')} |")
+    lines += ["", "## Encoder and density diagnostics", "",
+              "| data | latent error median (cm) | p90 (cm) | equivariance residual (% of mean ||sum a||) |",
+              "|---|---|---|---|"]
+    for name, d in diag["datasets"].items():
+        lines.append(f"| {name} | {d['latent_error_cm_median']:.2f} | {d['latent_error_cm_p90']:.2f} | "
+                     f"{100 * d['residual_fraction']:.1f} |")
+    lines += ["", "| task | valid NLL | eps (calibrated) | eta (m/step) |", "|---|---|---|---|"]
+    for t, nll in density_nll.items():
+        lines.append(f"| {t} | {nll:.3f} | {calib[t]['eps_log']:.3f} | {calib[t]['eta']:.4f} |")
+    lines += ["", "## Figures", ""] + [f"- {k}: `{v}`" for k, v in figs.items()]
+    lines += ["", f"Wall time: {wall:.0f} s. See `run.log` for the stages, versions and seeds.", ""]
+    md = out / "results.md"
+    tmp = md.with_name(".results.md.tmp")
+    tmp.write_text("\n".join(lines))
+    tmp.replace(md)
+    write_json(out / "results.json", {
+        "preset": cfg.preset, "config": to_json_dict(cfg), "wall_s": wall,
+        "cells": [{"task": t, "row": r, "method": m, "rates": s["rates"],
+                   "rates_on_solved_seeds": s.get("rates_on_solved_seeds"), "mean_length": s["mean_length"],
+                   "rho_bar": s.get("rho_bar"), "episodes": s["episodes"], "env_steps_per_s": s.get("env_steps_per_s")}
+                  for (t, r, m), s in results.items()],
+        "paper": [{"task": t, "row": r, "method": m, "rates": v} for (t, r), d in paper.items() for m, v in d.items()],
+        "encoder": diag, "density_valid_nll": density_nll, "calibration": calib, "figures": figs,
+    })

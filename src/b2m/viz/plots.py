@@ -1,0 +1,123 @@
+"""The reproduction's figures: density slices with the recovery field, traces, success bars, videos."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import torch
+
+from b2m.envs import scene
+from b2m.models.density import make_mixture
+from b2m.viz.media import write_gif
+
+
+def _save(fig, path: Path) -> Path:
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(path)
+    return path
+
+
+def density_slice(policy, first_obs: dict[str, Any], heights: dict[int, float], path: Path, n: int = 41) -> Path:
+    """log rho over the table plane (latent x-y) at a height per gripper state, with pi_R's directions."""
+    policy.reset(first_obs)
+    home = scene.HOME_POS
+    xs = np.linspace(scene.WORKSPACE_LOW[0], scene.WORKSPACE_HIGH[0], n) - home[0]
+    ys = np.linspace(scene.WORKSPACE_LOW[1], scene.WORKSPACE_HIGH[1], n) - home[1]
+    X, Y = np.meshgrid(xs, ys)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, g in zip(axes, (0, 1)):
+        z = torch.tensor(np.stack([X.ravel(), Y.ravel(), np.full(X.size, heights[g])], 1), dtype=torch.float32,
+                         requires_grad=True)
+        mix = make_mixture(*[t.expand(z.shape[0], *t.shape[1:]) for t in policy._cache[g]])
+        lp = policy.density.log_prob(mix, z)
+        (grad,) = torch.autograd.grad(lp.sum(), z)
+        L = lp.detach().numpy().reshape(X.shape)
+        G = grad.numpy()[:, :2].reshape(*X.shape, 2)
+        norm = np.linalg.norm(G, axis=-1, keepdims=True) + 1e-12
+        im = ax.imshow(np.clip(L, np.percentile(L, 5), None), origin="lower", extent=[xs[0], xs[-1], ys[0], ys[-1]],
+                       cmap="viridis", aspect="equal")
+        k = slice(None, None, 3)
+        U = G / norm
+        ax.quiver(X[k, k], Y[k, k], U[k, k, 0], U[k, k, 1], color="white", scale=30, width=0.004)
+        b = scene.BIN_POS[:2] - home[:2]
+        ax.add_patch(plt.Circle(b, scene.BIN_INNER_RADIUS, fill=False, color="gold", lw=1.5))
+        ax.plot(0, 0, "r*", ms=9)
+        ax.set_title(f"log rho(z | o_0, g={g}) at z_z = {heights[g] * 100:.1f} cm; arrows: pi_R direction")
+        ax.set_xlabel("z_x (m)")
+        ax.set_ylabel("z_y (m)")
+        fig.colorbar(im, ax=ax, shrink=0.8)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def traces(bc_eps: list[dict], bcr_eps: list[dict], path: Path) -> Path:
+    """rho_bar and distance to the demonstration manifold over time, BC against BC+recovery."""
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for eps, color, name in ((bc_eps, "tab:red", "BC"), (bcr_eps, "tab:blue", "BC+recovery")):
+        for j, ep in enumerate(eps):
+            tr = ep["trace"]
+            lab = name if j == 0 else None
+            axes[0].plot(tr["rho_bar"], color=color, alpha=0.7, label=lab)
+            axes[1].plot(np.array(tr["dist"]) * 100, color=color, alpha=0.7, label=lab)
+    if bcr_eps:
+        pert = np.array(bcr_eps[0]["trace"]["perturbed"])
+        for ax in axes:
+            if pert.any():
+                ax.axvspan(0, np.flatnonzero(pert).max() + 1, color="0.9", label="perturbation" if ax is axes[0] else None)
+    axes[0].set_ylabel("rho_bar")
+    axes[1].set_ylabel("distance to demos (cm)")
+    axes[1].set_xlabel("step")
+    axes[0].legend(fontsize=8)
+    axes[0].set_title("perturbed episodes (rho_bar of BC computed with the same encoder and density)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def success_bars(rows: list[dict[str, Any]], path: Path) -> Path:
+    """rows: {label, rate, ci95: [lo, hi]}."""
+    fig, ax = plt.subplots(figsize=(max(6, 0.55 * len(rows)), 4))
+    x = np.arange(len(rows))
+    rates = np.array([r["rate"] for r in rows]) * 100
+    lo = rates - np.array([r["ci95"][0] for r in rows]) * 100
+    hi = np.array([r["ci95"][1] for r in rows]) * 100 - rates
+    colors = ["tab:red" if r["label"].endswith("BC") else "tab:blue" if "+R" in r["label"] else "0.5" for r in rows]
+    ax.bar(x, rates, yerr=[lo, hi], capsize=3, color=colors)
+    ax.set_xticks(x, [r["label"] for r in rows], rotation=60, ha="right", fontsize=8)
+    ax.set_ylabel("success % (95% Wilson CI)")
+    ax.set_ylim(0, 105)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _rho_bar_strip(frame: np.ndarray, rho_bar: float | None, scale: int) -> np.ndarray:
+    f = frame.repeat(scale, 0).repeat(scale, 1)
+    bar = np.full((8, f.shape[1], 3), 40, np.uint8)
+    if rho_bar is not None:
+        w = int(round(rho_bar * f.shape[1]))
+        bar[:, :w] = (np.array([230, 60, 50]) * (1 - rho_bar) + np.array([60, 200, 80]) * rho_bar).astype(np.uint8)
+    return np.concatenate([f, bar], 0)
+
+
+def side_by_side_video(left: dict, right: dict, path: Path, scale: int = 3) -> Path:
+    """GIF: BC (left) and BC+recovery (right) on the same seed; the bar under each frame is rho_bar (green = 1)."""
+    T = max(len(left["frames"]), len(right["frames"]))
+    out = []
+    for t in range(T):
+        row = []
+        for ep in (left, right):
+            k = min(t, len(ep["frames"]) - 1)
+            rb = ep["trace"]["rho_bar"][k] if ep["trace"]["rho_bar"] else None
+            row.append(_rho_bar_strip(ep["frames"][k], rb, scale))
+        sep = np.full((row[0].shape[0], 4, 3), 255, np.uint8)
+        out.append(np.concatenate([row[0], sep, row[1]], 1))
+    return write_gif(path, out, fps=10, upscale=1)

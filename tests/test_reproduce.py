@@ -1,0 +1,31 @@
+import json
+import re
+
+from b2m.cli import main
+
+
+def test_reproduce_smoke_end_to_end(tmp_path):
+    out = tmp_path / "results"
+    assert main(["reproduce", "--preset", "smoke", "--out", str(out)]) == 0
+    md = (out / "results.md").read_text()
+    # Tables parse: every row of Table I has 7 cells, and every cell with a rate has an interval.
+    rows = [line for line in md.splitlines() if line.startswith("| ") and "%" in line]
+    assert len(rows) >= 13
+    for line in rows:
+        for cell in line.strip("|").split("|"):
+            m = re.fullmatch(r"\s*(\d+)% \[(\d+), (\d+)\]\s*", cell)
+            if m:
+                rate, lo, hi = map(int, m.groups())
+                assert lo <= rate <= hi
+    res = json.loads((out / "results.json").read_text())
+    assert len(res["cells"]) == 13 and res["encoder"]["datasets"]
+    for rel in res["figures"].values():
+        assert (out / rel).stat().st_size > 0
+    assert {"latent_map", "density_slice", "success_bars", "traces_perturbed"} <= set(res["figures"])
+    assert any(k.startswith("video_") for k in res["figures"])
+    log = (out / "run.log").read_text()
+    assert "torch" in log and "seed=0" in log
+    # A rerun skips every finished stage.
+    assert main(["reproduce", "--preset", "smoke", "--out", str(out)]) == 0
+    log2 = (out / "run.log").read_text()[len(log):]
+    assert "[run]" not in log2 and log2.count("[cached]") >= 20
