@@ -17,6 +17,7 @@ import numpy as np
 import torch
 
 from b2m.envs import make_env
+from b2m.evaluate.latency import act_latency
 from b2m.models.checkpoint import load_model
 from b2m.models.policy import BCPolicy, PolicyConfig
 from b2m.recovery import AugmentedPolicy, BCAgent
@@ -37,18 +38,6 @@ def train_speed(backbone: str, steps: int = 10) -> float:
     return steps / (time.perf_counter() - t)
 
 
-def latency(agent, obs, n: int = 300) -> dict[str, float]:
-    agent.reset(obs)
-    for _ in range(20):
-        agent.act(obs)
-    ts = []
-    for _ in range(n):
-        t = time.perf_counter()
-        agent.act(obs)
-        ts.append((time.perf_counter() - t) * 1000)
-    return {"median_ms": float(np.median(ts)), "p99_ms": float(np.percentile(ts, 99))}
-
-
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--encoder", type=Path, default=Path("runs/encoder"))
@@ -62,8 +51,8 @@ def main() -> None:
     r = {}
     for backbone in ("cnn", "resnet18"):
         bc = BCPolicy(PolicyConfig(backbone=backbone)).eval()
-        lb = latency(BCAgent(bc), obs)
-        la = latency(AugmentedPolicy(bc, enc, dens, calibration=dcfg["calibration"]), obs)
+        lb = act_latency(BCAgent(bc), obs)
+        la = act_latency(AugmentedPolicy(bc, enc, dens, calibration=dcfg["calibration"]), obs)
         r[backbone] = {"train_steps_per_s_batch64": train_speed(backbone), "act_bc": lb, "act_bc_recovery": la,
                        "ratio_median": la["median_ms"] / lb["median_ms"], "ratio_p99": la["p99_ms"] / lb["p99_ms"]}
         print(backbone, r[backbone], flush=True)

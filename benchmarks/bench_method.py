@@ -9,31 +9,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
 
-import numpy as np
 import torch
 
 import b2m
 from b2m.data import open_dataset
 from b2m.envs import make_env
+from b2m.evaluate.latency import act_latency
 from b2m.evaluate.offmanifold import ood_auroc, recovery_alone
 from b2m.train.diagnostics import diagnose_encoder
-
-
-def latency(policy, task: str, n: int = 300) -> dict[str, float]:
-    env = make_env(task)
-    obs, _ = env.reset(seed=0)
-    policy.reset(obs)
-    for _ in range(20):
-        policy.act(obs)
-    times = []
-    for _ in range(n):
-        t = time.perf_counter()
-        policy.act(obs)
-        times.append((time.perf_counter() - t) * 1000)
-    return {"median_ms": float(np.median(times)), "p99_ms": float(np.percentile(times, 99))}
 
 
 def main() -> None:
@@ -58,7 +43,8 @@ def main() -> None:
         r["recovery_alone"] = recovery_alone(aug, ds, n=a.probes)
         print("recovery", r["recovery_alone"], flush=True)
     bc = b2m.load_policy(a.policy)
-    r["latency"] = {"bc": latency(bc, a.task), "bc_recovery": latency(aug, a.task)}
+    obs, _ = make_env(a.task).reset(seed=0)
+    r["latency"] = {"bc": act_latency(bc, obs), "bc_recovery": act_latency(aug, obs)}
     r["latency"]["ratio_median"] = r["latency"]["bc_recovery"]["median_ms"] / r["latency"]["bc"]["median_ms"]
     out = a.out or Path(f"benchmarks/results/method-{a.task}.json")
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -355,9 +355,14 @@ class EvalConfig:
     """An earlier eval JSON (e.g. nominal BC): also report rates over the seeds it solved."""
     record: int = 0
     """Keep frames and traces of the first this many episodes (for videos and plots)."""
+    max_episode_steps: int | None = None
+    """Time limit override (default: the task's, 100 steps for pick-and-drop, 120 for push). For ablations:
+    the reproduced tables always use the task's limit, perturbation steps included."""
 
     def __post_init__(self) -> None:
         check_task(self.task)
+        if self.max_episode_steps is not None and self.max_episode_steps < 1:
+            raise ValueError(f"--max-episode-steps must be >= 1, got {self.max_episode_steps}")
         if self.condition not in ("nominal", "perturbed"):
             raise ValueError(f"--condition must be 'nominal' or 'perturbed', got {self.condition!r}")
         if self.expert == (self.policy is not None):

@@ -38,7 +38,7 @@ def _paper(paper, task, row, method, metric) -> str:
 
 
 def write_report(out: Path, cfg, results: dict, paper: dict, diag: dict, density_nll: dict, calib: dict,
-                 figs: dict[str, str], wall: float) -> None:
+                 figs: dict[str, str], wall: float, stage_wall: dict[str, float]) -> None:
     lines = [f"# b2m reproduction (preset `{cfg.preset}`, seed {cfg.seed})", "",
              "Ours: simulated MuJoCo tabletop, success rate with its 95% Wilson interval over "
              f"{next(iter(results.values()))['episodes']} seeded episodes per cell. "
@@ -73,13 +73,15 @@ def write_report(out: Path, cfg, results: dict, paper: dict, diag: dict, density
     for t, nll in density_nll.items():
         lines.append(f"| {t} | {nll:.3f} | {calib[t]['eps_log']:.3f} | {calib[t]['eta']:.4f} |")
     lines += ["", "## Figures", ""] + [f"- {k}: `{v}`" for k, v in figs.items()]
-    lines += ["", f"Wall time: {wall:.0f} s. See `run.log` for the stages, versions and seeds.", ""]
+    total = sum(stage_wall.values())
+    lines += ["", f"Wall time of this invocation: {wall:.0f} s; all stages as they ran (cached ones included): "
+              f"{total:.0f} s = {total / 60:.1f} min. See `run.log` for the stages, versions and seeds.", ""]
     md = out / "results.md"
     tmp = md.with_name(".results.md.tmp")
     tmp.write_text("\n".join(lines))
     tmp.replace(md)
     write_json(out / "results.json", {
-        "preset": cfg.preset, "config": to_json_dict(cfg), "wall_s": wall,
+        "preset": cfg.preset, "config": to_json_dict(cfg), "wall_s": wall, "stage_wall_s": stage_wall,
         "cells": [{"task": t, "row": r, "method": m, "rates": s["rates"],
                    "rates_on_solved_seeds": s.get("rates_on_solved_seeds"), "mean_length": s["mean_length"],
                    "rho_bar": s.get("rho_bar"), "episodes": s["episodes"], "env_steps_per_s": s.get("env_steps_per_s")}

@@ -9,11 +9,6 @@ import numpy as np
 from b2m.envs import scene
 from b2m.envs.tabletop import TabletopEnv
 
-# The "first half" of the table, away from the bin, where the cylinder starts.
-OBJECT_X_RANGE = (-0.19, -0.04)
-OBJECT_Y_RANGE = (-0.12, 0.12)
-
-
 class PickAndDropEnv(TabletopEnv):
     """Pick the small orange cylinder and drop it into the fixed yellow bin.
 
@@ -49,11 +44,6 @@ class PickAndDropEnv(TabletopEnv):
 
     task_name = "pick-and-drop"
     default_max_steps = 100
-
-    def _sample_object_xy(self) -> np.ndarray:
-        return np.array(
-            [self.np_random.uniform(*OBJECT_X_RANGE), self.np_random.uniform(*OBJECT_Y_RANGE)]
-        )
 
     @property
     def target_pos(self) -> np.ndarray:

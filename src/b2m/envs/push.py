@@ -7,7 +7,6 @@ from typing import Any
 import numpy as np
 
 from b2m.envs import scene
-from b2m.envs.pick_and_drop import OBJECT_X_RANGE, OBJECT_Y_RANGE
 from b2m.envs.tabletop import TabletopEnv
 
 
@@ -40,11 +39,6 @@ class PushEnv(TabletopEnv):
     task_name = "push"
     default_max_steps = 120
     gripper_forced_closed = True
-
-    def _sample_object_xy(self) -> np.ndarray:
-        return np.array(
-            [self.np_random.uniform(*OBJECT_X_RANGE), self.np_random.uniform(*OBJECT_Y_RANGE)]
-        )
 
     @property
     def target_pos(self) -> np.ndarray:

@@ -21,6 +21,9 @@ WORKSPACE_HIGH = np.array([0.24, 0.15, 0.18])
 HOME_POS = np.array([0.0, -0.02, 0.12])
 
 OBJECT_RADIUS = 0.02
+# The "first half" of the table, away from the bin, where the cylinder starts (both tasks).
+OBJECT_X_RANGE = (-0.19, -0.04)
+OBJECT_Y_RANGE = (-0.12, 0.12)
 OBJECT_HALF_HEIGHT = 0.022
 BIN_POS = np.array([0.17, 0.02, 0.0])
 BIN_INNER_RADIUS = 0.055

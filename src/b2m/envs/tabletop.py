@@ -92,7 +92,8 @@ class TabletopEnv(gym.Env):
 
     # ----------------------------------------------------------------- task hooks
     def _sample_object_xy(self) -> np.ndarray:
-        raise NotImplementedError
+        """Uniform over the start region: the half of the table away from the bin."""
+        return np.array([self.np_random.uniform(*scene.OBJECT_X_RANGE), self.np_random.uniform(*scene.OBJECT_Y_RANGE)])
 
     def _task_info(self) -> dict[str, Any]:
         raise NotImplementedError

@@ -61,6 +61,7 @@ class Pipeline:
             (self.out / d).mkdir(exist_ok=True)
         self.log_path = self.out / "run.log"
         self.hashes: dict[str, str] = {}
+        self.stage_wall: dict[str, float] = {}  # seconds per stage, cached ones as they took when they ran
 
     def log(self, msg: str) -> None:
         line = f"{time.strftime('%Y-%m-%d %H:%M:%S')}  {msg}"
@@ -76,13 +77,15 @@ class Pipeline:
         marker = output.with_name(output.name + ".stage.json")
         if not self.cfg.force and marker.exists() and output.exists() and json.loads(marker.read_text())["hash"] == h:
             self.log(f"[cached] {name} ({h})")
+            self.stage_wall[name] = float(json.loads(marker.read_text()).get("wall_s", 0.0))
         else:
             marker.unlink(missing_ok=True)
             t = time.perf_counter()
             self.log(f"[run]    {name} ({h}) seed={self.cfg.seed}")
             fn()
-            write_json(marker, {"hash": h, "stage": name, "wall_s": time.perf_counter() - t})
-            self.log(f"[done]   {name} in {time.perf_counter() - t:.1f} s")
+            self.stage_wall[name] = time.perf_counter() - t
+            write_json(marker, {"hash": h, "stage": name, "wall_s": self.stage_wall[name]})
+            self.log(f"[done]   {name} in {self.stage_wall[name]:.1f} s")
         self.hashes[name] = h
         return h
 
@@ -242,7 +245,7 @@ class Pipeline:
                 for t in ("pick-and-drop", "push")}
         calib = {t: json.loads((self.out / "runs" / f"density-{t}" / "config.json").read_text())["calibration"]
                  for t in ("pick-and-drop", "push")}
-        write_report(self.out, self.cfg, results, PAPER, diag, dens, calib, figs, wall)
+        write_report(self.out, self.cfg, results, PAPER, diag, dens, calib, figs, wall, self.stage_wall)
 
 
 def run(cfg: C.ReproduceConfig) -> None:

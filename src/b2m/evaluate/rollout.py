@@ -37,7 +37,8 @@ def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
     denom = 1 + z * z / n
     centre = (p + z * z / (2 * n)) / denom
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    # At k = 0 (k = n) the bound is exactly 0 (1); the float formula misses it by a rounding error.
+    return (0.0 if k == 0 else max(0.0, centre - half), 1.0 if k == n else min(1.0, centre + half))
 
 
 def perturbation_action(p: PerturbationConfig, theta: float, t: int) -> np.ndarray | None:
@@ -132,7 +133,7 @@ def _worker_init(cfg: EvalConfig, manifold) -> None:
     _W["cfg"], _W["manifold"] = cfg, manifold
     _W["agent"] = agent = _make_agent(cfg)
     size = agent.bc.cfg.image_size if agent is not None else 64
-    _W["env"] = make_env(cfg.task, image_size=size)
+    _W["env"] = make_env(cfg.task, image_size=size, max_episode_steps=cfg.max_episode_steps)
 
 
 def _worker_run(i: int) -> dict[str, Any]:

@@ -111,6 +111,6 @@ def density_loss(net: DensityNet, o0: torch.Tensor, g: torch.Tensor, z: torch.Te
     mix, recon = net(o0, g, repeat)
     nll = -net.log_prob(mix, z).mean()
     rec = F.mse_loss(recon, o0) if recon is not None else torch.zeros(())
-    return nll + recon_weight * rec, {"nll": float(nll), "recon": float(rec)}
+    return nll + recon_weight * rec, {"nll": nll.item(), "recon": rec.item()}
 
 

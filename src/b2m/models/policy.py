@@ -162,4 +162,4 @@ def bc_loss(policy: BCPolicy, raw: torch.Tensor, actions: torch.Tensor, xyz_weig
     else:
         l_g = F.mse_loss(torch.sigmoid(raw[:, 3:4]), g)
     loss = xyz_weight * l_xyz + gripper_weight * l_g
-    return loss, {"xyz_mse": float(l_xyz), "gripper": float(l_g)}
+    return loss, {"xyz_mse": l_xyz.item(), "gripper": l_g.item()}

@@ -21,6 +21,8 @@ import torch
 from safetensors.torch import load_file
 from tqdm import tqdm
 
+from b2m.data import Dataset, open_dataset
+from b2m.data.arrays import FlatEpisodes
 from b2m.models.checkpoint import RunError, save_model, save_tensors, write_json
 
 
@@ -35,6 +37,30 @@ class Loop:
     loss: Callable[[Any], tuple[torch.Tensor, dict[str, float]]]
     evaluate: Callable[[], tuple[float, dict[str, float]]]
     extra_config: Callable[[], dict[str, Any]] | None = None
+
+
+@dataclass
+class Split:
+    """A dataset's train and valid episodes, flattened, with what the trainers need to know of it."""
+
+    train: FlatEpisodes
+    valid: FlatEpisodes
+    image_size: int
+    task: str
+
+
+def start_run(cfg: Any, check: Callable[[Dataset], None] | None = None) -> Split:
+    """Threads, seeds and the run folder of ``cfg.out``, then the train/valid split of ``cfg.data``.
+
+    ``check`` sees the opened dataset first and raises if the trainer cannot use it.
+    """
+    set_threads()
+    seed_everything(cfg.seed)
+    prepare_run_dir(cfg.out, cfg.resume, cfg.overwrite)
+    with open_dataset(cfg.data) as ds:
+        if check is not None:
+            check(ds)
+        return Split(FlatEpisodes.load(ds, ds.train), FlatEpisodes.load(ds, ds.valid), ds.image_shape[0], ds.task)
 
 
 def set_threads() -> None:
@@ -118,7 +144,7 @@ def fit(loop: Loop, out: Path, steps: int, lr: float, eval_every: int, resume: b
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
-            for k, v in {"loss": float(loss), **logs}.items():
+            for k, v in {"loss": loss.item(), **logs}.items():
                 running[k] = 0.9 * running.get(k, v) + 0.1 * v
             if step % 25 == 0 or step == steps:
                 metrics["train"].append({"step": step, **{k: round(v, 6) for k, v in running.items()}})

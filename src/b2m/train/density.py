@@ -14,12 +14,12 @@ import numpy as np
 import torch
 
 from b2m.config import TrainDensityConfig, to_json_dict
-from b2m.data import open_dataset
+from b2m.data import Dataset
 from b2m.data.arrays import FlatEpisodes
 from b2m.models.checkpoint import load_model, read_run_config, write_json
 from b2m.models.density import DensityConfig, DensityNet, density_loss
 from b2m.recovery.policy import file_digest
-from b2m.train.common import Loop, fit, prepare_run_dir, seed_everything, set_threads
+from b2m.train.common import Loop, fit, start_run
 from b2m.train.encoder import encode_all
 
 
@@ -48,18 +48,17 @@ def calibrate(net: DensityNet, valid: FlatEpisodes, z_valid: torch.Tensor, train
 
 
 def run(cfg: TrainDensityConfig) -> dict[str, Any]:
-    set_threads()
-    seed_everything(cfg.seed)
-    prepare_run_dir(cfg.out, cfg.resume, cfg.overwrite)
     encoder, _ = load_model(cfg.encoder, "encoder")
-    with open_dataset(cfg.data) as ds:
+
+    def check(ds: Dataset) -> None:
         if ds.kind != "demos":
             raise ValueError(f"{cfg.data}: is exploration data; the density is fitted to task demonstrations")
         if ds.image_shape[0] != encoder.cfg.image_size:
             raise ValueError(f"{cfg.data}: {ds.image_shape[0]} px images, but {cfg.encoder} expects "
                              f"{encoder.cfg.image_size} px")
-        train, valid = FlatEpisodes.load(ds, ds.train), FlatEpisodes.load(ds, ds.valid)
-        size, task = ds.image_shape[0], ds.task
+
+    split = start_run(cfg, check)
+    train, valid, size, task = split.train, split.valid, split.image_size, split.task
     z_train, z_valid = encode_all(encoder, train), encode_all(encoder, valid)  # E is frozen
     net = DensityNet(DensityConfig(image_size=size, n_components=cfg.n_components, decoder=cfg.recon_weight > 0,
                                    var_floor=cfg.var_floor))

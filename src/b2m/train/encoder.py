@@ -9,11 +9,10 @@ import numpy as np
 import torch
 
 from b2m.config import TrainEncoderConfig, to_json_dict
-from b2m.data import open_dataset
 from b2m.data.arrays import FlatEpisodes
 from b2m.models.checkpoint import load_model
 from b2m.models.encoder import Encoder, EncoderConfig, anchor_loss, equivariance_loss
-from b2m.train.common import Loop, fit, prepare_run_dir, seed_everything, set_threads
+from b2m.train.common import Loop, fit, start_run
 
 
 class TransitionPairs:
@@ -52,12 +51,8 @@ def encode_all(encoder: Encoder, eps: FlatEpisodes, chunk: int = 512) -> torch.T
 
 
 def run(cfg: TrainEncoderConfig) -> dict[str, Any]:
-    set_threads()
-    seed_everything(cfg.seed)
-    prepare_run_dir(cfg.out, cfg.resume, cfg.overwrite)
-    with open_dataset(cfg.data) as ds:
-        train, valid = FlatEpisodes.load(ds, ds.train), FlatEpisodes.load(ds, ds.valid)
-        size = ds.image_shape[0]
+    split = start_run(cfg)
+    train, valid, size = split.train, split.valid, split.image_size
     tp, vp = TransitionPairs(train, cfg.max_horizon), TransitionPairs(valid, cfg.max_horizon)
     model = Encoder(EncoderConfig(image_size=size)).to(memory_format=torch.channels_last)
     anchors = torch.as_tensor(train.starts)
@@ -73,7 +68,7 @@ def run(cfg: TrainEncoderConfig) -> dict[str, Any]:
         B = len(asum)
         l_eq = equivariance_loss(z[:B], z[B:2 * B], asum)
         l_anchor = anchor_loss(z[2 * B:])
-        return l_eq + cfg.anchor_weight * l_anchor, {"equiv": float(l_eq), "anchor": float(l_anchor)}
+        return l_eq + cfg.anchor_weight * l_anchor, {"equiv": l_eq.item(), "anchor": l_anchor.item()}
 
     def evaluate():
         r, n = _residuals(model, vp)

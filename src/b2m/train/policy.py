@@ -9,10 +9,9 @@ import torch
 from torch.nn import functional as F
 
 from b2m.config import TrainPolicyConfig, to_json_dict
-from b2m.data import open_dataset
 from b2m.data.arrays import FlatEpisodes
 from b2m.models.policy import BCPolicy, PolicyConfig, bc_loss
-from b2m.train.common import Loop, fit, prepare_run_dir, seed_everything, set_threads
+from b2m.train.common import Loop, fit, start_run
 
 
 def shifted_pairs(eps: FlatEpisodes, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -37,12 +36,8 @@ def random_shift(x: torch.Tensor, pad: int, rng: np.random.Generator) -> torch.T
 
 
 def run(cfg: TrainPolicyConfig) -> dict[str, Any]:
-    set_threads()
-    seed_everything(cfg.seed)
-    prepare_run_dir(cfg.out, cfg.resume, cfg.overwrite)
-    with open_dataset(cfg.data) as ds:
-        train, valid = FlatEpisodes.load(ds, ds.train), FlatEpisodes.load(ds, ds.valid)
-        size, task = ds.image_shape[0], ds.task
+    split = start_run(cfg)
+    train, valid, size, task = split.train, split.valid, split.image_size, split.task
     ti, ta = shifted_pairs(train, cfg.shift_actions)
     vi, va = shifted_pairs(valid, cfg.shift_actions)
     model = BCPolicy(PolicyConfig(image_size=size, backbone=cfg.backbone, use_gripper=cfg.use_gripper))

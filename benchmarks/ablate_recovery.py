@@ -1,0 +1,87 @@
+"""Issue 4 ablations of the recovery: eta, eps, tau, log-density against density, per condition.
+
+    python benchmarks/ablate_recovery.py --results results --episodes 100 --condition perturbed
+    python benchmarks/ablate_recovery.py --results results --variants default paper-both --condition nominal
+
+Each variant is one `b2m eval` of BC+recovery on pick-and-drop with the trained runs of a
+`b2m reproduce` folder, the same seeds and the same protocol as the reproduced tables; only the
+recovery/gate settings change. Writes ``benchmarks/results/ablation-<policy>-<condition>.{json,md}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from b2m.config import EvalConfig
+from b2m.evaluate.rollout import evaluate
+from b2m.models.checkpoint import read_run_config, write_json
+
+
+def variants(cal: dict) -> dict[str, dict]:
+    """The grid, around the calibrated defaults (eps = 5% quantile of held-out log rho, tau 0.5, eta = median step)."""
+    eps, eta = cal["eps_log"], cal["eta"]
+    return {
+        "BC alone": {"encoder": None, "density": None},
+        "default": {},
+        "paper-recovery (eta grad rho)": {"recovery_mode": "density"},
+        "paper-gate (sigmoid((rho+eps)/tau))": {"gate_mode": "density"},
+        "paper-both": {"recovery_mode": "density", "gate_mode": "density"},
+        "eps - 2": {"eps": eps - 2.0},
+        "eps + 2": {"eps": eps + 2.0},
+        "eps = median": {"eps": cal["log_rho_valid_median"]},
+        "tau 0.25": {"tau": 0.25},
+        "tau 1.0": {"tau": 1.0},
+        "tau 2.0": {"tau": 2.0},
+        "eta x0.5": {"eta": 0.5 * eta},
+        "eta x2": {"eta": 2.0 * eta},
+    }
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--results", type=Path, default=Path("results"), help="a `b2m reproduce` folder")
+    p.add_argument("--policy", default="bc-pick-and-drop", help="BC run under <results>/runs")
+    p.add_argument("--condition", default="perturbed", choices=("nominal", "perturbed"))
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--max-episode-steps", type=int, default=None,
+                   help="time limit override (default: the task's 100 steps, as in the reproduced tables)")
+    p.add_argument("--variants", nargs="*", default=None, help="names from the grid (default: all)")
+    p.add_argument("--out-dir", type=Path, default=Path("benchmarks/results"))
+    a = p.parse_args()
+    runs = a.results / "runs"
+    cal = read_run_config(runs / "density-pick-and-drop")["calibration"]
+    grid = variants(cal)
+    names = a.variants or list(grid)
+    unknown = [n for n in names if n not in grid]
+    if unknown:
+        raise SystemExit(f"unknown variants {unknown}; choose from {list(grid)}")
+    stem = f"ablation-{a.policy}-{a.condition}" + (f"-T{a.max_episode_steps}" if a.max_episode_steps else "")
+    rows = {}
+    for name in names:
+        kw = {"encoder": runs / "encoder", "density": runs / "density-pick-and-drop", **grid[name]}
+        cfg = EvalConfig(task="pick-and-drop", policy=runs / a.policy, condition=a.condition, episodes=a.episodes,
+                         workers=a.workers, max_episode_steps=a.max_episode_steps,
+                         out=a.out_dir / stem / f"{len(rows):02d}.json", **kw)
+        s, _ = evaluate(cfg)
+        rows[name] = {"settings": {k: str(v) for k, v in grid[name].items()}, "grasp": s["rates"]["grasp"], "drop": s["rates"]["drop"],
+                      "rho_bar_mean": s.get("rho_bar", {}).get("mean"), "mean_length": s["mean_length"]}
+        print(name, json.dumps(rows[name]), flush=True)
+    write_json(a.out_dir / f"{stem}.json", {"condition": a.condition, "episodes": a.episodes, "calibration": cal,
+                                            "max_episode_steps": a.max_episode_steps,
+                                            "variants": rows})
+    limit = f", limit {a.max_episode_steps} steps" if a.max_episode_steps else ""
+    lines = [f"| variant ({a.policy}, {a.condition}{limit}, {a.episodes} episodes) | grasp % [95% CI] | drop % [95% CI] "
+             "| mean rho_bar |", "|---|---|---|---|"]
+    for name, r in rows.items():
+        cell = lambda m: f"{100 * m['rate']:.0f} [{100 * m['ci95'][0]:.0f}, {100 * m['ci95'][1]:.0f}]"  # noqa: E731
+        rb = "-" if r["rho_bar_mean"] is None else f"{r['rho_bar_mean']:.2f}"
+        lines.append(f"| {name} | {cell(r['grasp'])} | {cell(r['drop'])} | {rb} |")
+    (a.out_dir / f"{stem}.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
