@@ -15,6 +15,17 @@ def test_wilson_matches_known_values():
     assert np.allclose(wilson(0, 10), (0.0, 0.27753), atol=1e-4)
     assert np.allclose(wilson(5, 10), (0.23659, 0.76341), atol=1e-4)
     assert np.allclose(wilson(10, 10), (0.72247, 1.0), atol=1e-4)
+    # The bounds at 0/n and n/n are exact, so error bars (rate - lo, hi - rate) are never negative.
+    for n in (1, 7, 100, 1000):
+        assert wilson(0, n)[0] == 0.0 and wilson(n, n)[1] == 1.0
+
+
+def test_success_bars_at_zero_and_full_rates(tmp_path):
+    from b2m.viz.plots import success_bars
+
+    rows = [{"label": f"x {k}/100 BC", "rate": k / 100, "ci95": list(wilson(k, 100))} for k in (0, 37, 100)]
+    out = success_bars(rows, tmp_path / "bars.png")
+    assert out.stat().st_size > 0
 
 
 @pytest.mark.parametrize("theta", [0.0, 0.6, 1.4])
@@ -70,6 +81,14 @@ def test_eval_expert_row(tmp_path):
     assert json.loads(out.read_text())["method"] == "expert"
 
 
+def test_time_limit_override(tmp_path):
+    out = tmp_path / "short.json"
+    assert main(["eval", "--task", "pick-and-drop", "--expert", "--episodes", "2", "--workers", "1",
+                 "--max-episode-steps", "7", "--out", str(out)]) == 0
+    recs = [json.loads(line) for line in out.with_suffix(".jsonl").read_text().splitlines()]
+    assert [r["length"] for r in recs] == [7, 7]
+
+
 def test_worker_count_does_not_change_results(trained, tmp_path):
     enc, bc, den = trained
     outs = []
@@ -86,3 +105,5 @@ def test_eval_config_errors():
         EvalConfig()
     with pytest.raises(ValueError, match="'nominal' or 'perturbed'"):
         EvalConfig(expert=True, condition="windy")
+    with pytest.raises(ValueError, match="--max-episode-steps must be >= 1"):
+        EvalConfig(expert=True, max_episode_steps=0)

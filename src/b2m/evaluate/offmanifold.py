@@ -111,7 +111,10 @@ def recovery_alone(policy: AugmentedPolicy, ds: Dataset, n: int = 100, steps: in
         d1.append(np.linalg.norm(manifold - info["ee_pos"], axis=1).min())
     env.close()
     d0, d1 = np.array(d0), np.array(d1)
+    outside = d0 > radius  # the manifold is every demo's path, so a displaced state can land on another's
     return {"success_rate": float((d1 <= radius).mean()), "starts": n,
-            "within_radius_at_start": float((d0 <= radius).mean()), "steps": steps, "radius_m": radius,
+            "within_radius_at_start": float((d0 <= radius).mean()),
+            "success_rate_from_outside": float((d1[outside] <= radius).mean()) if outside.any() else None,
+            "starts_outside": int(outside.sum()), "steps": steps, "radius_m": radius,
             "start_distance_cm_median": float(np.median(d0) * 100), "final_distance_cm_median": float(np.median(d1) * 100),
             "final_distance_cm_p90": float(np.percentile(d1, 90) * 100), "zero_gradient_steps": int(flags)}
