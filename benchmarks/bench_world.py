@@ -1,6 +1,7 @@
 """Issue 2 figures: env speed, demonstrator success, collection time and dataset size.
 
     python benchmarks/bench_world.py [--seeds 200] [--out benchmarks/results/world.json]
+    python benchmarks/bench_world.py --speed-only   # env speed alone, median of 5 runs
 """
 
 from __future__ import annotations
@@ -21,17 +22,26 @@ from b2m.envs import TASKS, make_env
 from b2m.experts import TeleopNoiseConfig, make_expert
 
 
-def env_speed(task: str, steps: int = 3000) -> float:
+def env_speed(task: str, steps: int = 1000, repeats: int = 5) -> dict[str, float]:
+    """Steps/s of env.step (physics + 64x64 render) in one process: median and best of ``repeats`` runs.
+
+    The machine's speed drifts by tens of percent from minute to minute (shared cores), so one
+    run is a poor estimate; the median is the figure we report.
+    """
     env = make_env(task)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     acts = rng.uniform(env.action_space.low, env.action_space.high, (steps, 4)).astype(np.float32)
-    t = time.perf_counter()
-    for a in acts:
-        _, _, term, trunc, _ = env.step(a)  # every step renders the 64x64 observation
-        if term or trunc:
-            env.reset()
-    return steps / (time.perf_counter() - t)
+    rates = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        for a in acts:
+            _, _, term, trunc, _ = env.step(a)  # every step renders the 64x64 observation
+            if term or trunc:
+                env.reset()
+        rates.append(steps / (time.perf_counter() - t))
+    return {"median": round(float(np.median(rates)), 1), "best": round(float(np.max(rates)), 1),
+            "runs": [round(r, 1) for r in rates]}
 
 
 def expert_success(task: str, seeds: int, noise: bool) -> float:
@@ -50,12 +60,20 @@ def timed_cli(args: list[str]) -> float:
 
 def main() -> None:
     p = argparse.ArgumentParser()
+    p.add_argument("--speed-only", action="store_true", help="only the env speed")
     p.add_argument("--seeds", type=int, default=200)
-    p.add_argument("--out", type=Path, default=Path("benchmarks/results/world.json"))
+    p.add_argument("--out", type=Path, default=None, help="default: benchmarks/results/world[-speed].json")
     a = p.parse_args()
+    if a.speed_only:
+        r = {"env_steps_per_s": {task: env_speed(task) for task in TASKS}, "cpu_count": os.cpu_count()}
+        out = a.out or Path("benchmarks/results/world-speed.json")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(r, indent=2))
+        print(json.dumps(r, indent=2))
+        return
     r: dict = {"env_steps_per_s": {}, "expert_success": {}}
     for task in TASKS:
-        r["env_steps_per_s"][task] = round(env_speed(task), 1)
+        r["env_steps_per_s"][task] = env_speed(task)
         r["expert_success"][task] = {
             "noise_on": expert_success(task, a.seeds, True),
             "noise_off": expert_success(task, a.seeds, False),
@@ -69,8 +87,9 @@ def main() -> None:
         r["pick_and_drop_mb"] = round(pd.stat().st_size / 1e6, 2)
         r["explore_mb"] = round(ex.stat().st_size / 1e6, 2)
     r["cpu_count"] = os.cpu_count()
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    a.out.write_text(json.dumps(r, indent=2))
+    out = a.out or Path("benchmarks/results/world.json")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(r, indent=2))
     print(json.dumps(r, indent=2))
 
 
