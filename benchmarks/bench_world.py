@@ -64,33 +64,33 @@ def main() -> None:
     p.add_argument("--seeds", type=int, default=200)
     p.add_argument("--out", type=Path, default=None, help="default: benchmarks/results/world[-speed].json")
     a = p.parse_args()
-    if a.speed_only:
-        r = {"env_steps_per_s": {task: env_speed(task) for task in TASKS}, "cpu_count": os.cpu_count()}
-        out = a.out or Path("benchmarks/results/world-speed.json")
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(r, indent=2))
-        print(json.dumps(r, indent=2))
-        return
-    r: dict = {"env_steps_per_s": {}, "expert_success": {}}
+    r: dict = {"env_steps_per_s": {task: env_speed(task) for task in TASKS}}
+    if not a.speed_only:
+        r.update(collection_figures(a.seeds))
+    r["cpu_count"] = os.cpu_count()
+    out = a.out or Path("benchmarks/results/world-speed.json" if a.speed_only else "benchmarks/results/world.json")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(r, indent=2))
+    print(json.dumps(r, indent=2))
+
+
+def collection_figures(seeds: int) -> dict:
+    """Demonstrator success over ``seeds`` seeds, and the default sets' collection time and size."""
+    r: dict = {"expert_success": {}}
     for task in TASKS:
-        r["env_steps_per_s"][task] = env_speed(task)
         r["expert_success"][task] = {
-            "noise_on": expert_success(task, a.seeds, True),
-            "noise_off": expert_success(task, a.seeds, False),
-            "seeds": a.seeds,
+            "noise_on": expert_success(task, seeds, True),
+            "noise_off": expert_success(task, seeds, False),
+            "seeds": seeds,
         }
-        print(task, r["env_steps_per_s"][task], r["expert_success"][task], flush=True)
+        print(task, r["expert_success"][task], flush=True)
     with tempfile.TemporaryDirectory() as d:
         pd, ex = Path(d) / "pick-and-drop.hdf5", Path(d) / "explore.hdf5"
         r["collect_pick_and_drop_s"] = round(timed_cli(["collect", "demos", "--task", "pick-and-drop", "--out", str(pd)]), 1)
         r["collect_explore_s"] = round(timed_cli(["collect", "explore", "--out", str(ex)]), 1)
         r["pick_and_drop_mb"] = round(pd.stat().st_size / 1e6, 2)
         r["explore_mb"] = round(ex.stat().st_size / 1e6, 2)
-    r["cpu_count"] = os.cpu_count()
-    out = a.out or Path("benchmarks/results/world.json")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(r, indent=2))
-    print(json.dumps(r, indent=2))
+    return r
 
 
 if __name__ == "__main__":

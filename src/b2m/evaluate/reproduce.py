@@ -75,9 +75,10 @@ class Pipeline:
                            "version": b2m.__version__}, sort_keys=True, default=str)
         h = hashlib.sha256(body.encode()).hexdigest()[:16]
         marker = output.with_name(output.name + ".stage.json")
-        if not self.cfg.force and marker.exists() and output.exists() and json.loads(marker.read_text())["hash"] == h:
+        done = json.loads(marker.read_text()) if marker.exists() else {}
+        if not self.cfg.force and output.exists() and done.get("hash") == h:
             self.log(f"[cached] {name} ({h})")
-            self.stage_wall[name] = float(json.loads(marker.read_text()).get("wall_s", 0.0))
+            self.stage_wall[name] = float(done.get("wall_s", 0.0))
         else:
             marker.unlink(missing_ok=True)
             t = time.perf_counter()

@@ -88,9 +88,8 @@ def success_bars(rows: list[dict[str, Any]], path: Path) -> Path:
     fig, ax = plt.subplots(figsize=(max(6, 0.55 * len(rows)), 4))
     x = np.arange(len(rows))
     rates = np.array([r["rate"] for r in rows]) * 100
-    # Wilson bounds at a rate of 0 or 1 can sit a rounding error past it; matplotlib rejects negative error bars.
-    lo = np.clip(rates - np.array([r["ci95"][0] for r in rows]) * 100, 0, None)
-    hi = np.clip(np.array([r["ci95"][1] for r in rows]) * 100 - rates, 0, None)
+    lo = rates - np.array([r["ci95"][0] for r in rows]) * 100  # wilson() is exact at 0/n and n/n, so never < 0
+    hi = np.array([r["ci95"][1] for r in rows]) * 100 - rates
     colors = ["tab:red" if r["label"].endswith("BC") else "tab:blue" if "+R" in r["label"] else "0.5" for r in rows]
     ax.bar(x, rates, yerr=[lo, hi], capsize=3, color=colors)
     ax.set_xticks(x, [r["label"] for r in rows], rotation=60, ha="right", fontsize=8)
