@@ -35,6 +35,8 @@ def test_run_folders_are_complete(runs):
     assert "demos:pick-and-drop" in diag["datasets"] and (enc / "latent_map.png").stat().st_size > 0
     calib = json.loads((den / "config.json").read_text())["calibration"]
     assert np.isfinite(calib["eps_log"]) and calib["eta"] > 0
+    grip = json.loads((runs[1] / "config.json").read_text())["calibration"]
+    assert 0 < grip["gripper_threshold"] < 1 and grip["close_moments"] >= 0
 
 
 def test_policies_act_in_the_env(runs):

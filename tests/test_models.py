@@ -8,7 +8,7 @@ from b2m.models.common import as_image_batch
 from b2m.models.density import DensityConfig, DensityNet, make_mixture
 from b2m.models.encoder import Encoder, EncoderConfig, equivariance_loss
 from b2m.models.policy import BCPolicy, PolicyConfig
-from b2m.recovery import Gate, GateConfig, RecoveryConfig, RecoveryPolicy
+from b2m.recovery import BCAgent, Gate, GateConfig, RecoveryConfig, RecoveryPolicy
 
 
 def _images(b=2, s=64):
@@ -90,6 +90,19 @@ def test_zero_gradient_gives_zero_action():
     mix = make_mixture(torch.zeros(1, 1, 3), torch.ones(1, 1, 3), torch.zeros(1, 1))
     step, _, degenerate = RecoveryPolicy(RecoveryConfig(eta=0.01))(_ToyNet(), mix, torch.zeros(3))
     assert degenerate and np.all(step == 0)
+
+
+def test_gripper_command_is_thresholded_probability():
+    torch.manual_seed(0)
+    bc = BCPolicy(PolicyConfig()).eval()
+    img = _images(1)
+    obs = {"image": img[0].numpy(), "gripper": np.zeros(1, np.float32)}
+    p = float(bc.predict(img, torch.zeros(1, 1))[0, 3])
+    assert 0 < p < 1
+    below, above = BCAgent(bc, gripper_threshold=max(p - 1e-3, 1e-6)), BCAgent(bc, gripper_threshold=min(p + 1e-3, 1 - 1e-6))
+    assert below.act(obs)[0][3] == 1.0 and above.act(obs)[0][3] == 0.0
+    with pytest.raises(ValueError, match="gripper_threshold"):
+        BCAgent(bc, gripper_threshold=1.0)
 
 
 @pytest.mark.parametrize("mode", ["log", "density"])

@@ -205,6 +205,8 @@ class TrainPolicyConfig:
     """'bce' or 'mse' on the gripper bit."""
     augment_shift: int = 4
     """Random-shift augmentation in pixels (the paper: none; 4 measured much better, see the README)."""
+    gripper_quantile: float = 0.25
+    """Calibrate the close threshold as this quantile of p(close) at held-out close moments; 0 keeps 0.5 (the authors')."""
     eval_every: int = 250
     """Evaluate on the valid episodes (and keep the best) every this many steps."""
     seed: int = 0
@@ -226,6 +228,8 @@ class TrainPolicyConfig:
             raise ValueError(f"--gripper-loss must be 'bce' or 'mse', got {self.gripper_loss!r}")
         if self.augment_shift < 0:
             raise ValueError(f"--augment-shift must be >= 0, got {self.augment_shift}")
+        if not 0.0 <= self.gripper_quantile < 1.0:
+            raise ValueError(f"--gripper-quantile must be in [0, 1), got {self.gripper_quantile}")
 
 
 @dataclass(frozen=True)
@@ -238,14 +242,14 @@ class TrainDensityConfig:
     """Run folder of the trained encoder (kept frozen)."""
     out: Path = Path("runs/density-pick-and-drop")
     """Run folder."""
-    steps: int = 2500
-    """Optimiser steps."""
+    steps: int = 4000
+    """Optimiser steps (4000 at lr 1e-3: the MDN learns to use o_0 only after ~2000 steps; see the README)."""
     batch_size: int = 64
     """(o_0, g, z) samples per step (the authors: 64)."""
     steps_per_episode: int = 4
     """A batch holds batch_size / steps_per_episode episodes, this many steps each: the trunk runs once per o_0."""
-    lr: float = 5e-4
-    """Adam learning rate (the authors: 1e-4; see the README)."""
+    lr: float = 1e-3
+    """Adam learning rate, cosine-decayed (the authors: 1e-4; see the README)."""
     n_components: int = 10
     """Mixture components (the paper: 10)."""
     recon_weight: float = 1.0
@@ -351,6 +355,8 @@ class EvalConfig:
     """Gate offset; default: calibrated on held-out demonstrations."""
     tau: float | None = None
     """Gate temperature; default 0.5 for the log gate."""
+    gripper_threshold: float | None = None
+    """p(close) at which BC closes the gripper; default: calibrated when the policy was trained (0.5: the authors')."""
     solved_by: Path | None = None
     """An earlier eval JSON (e.g. nominal BC): also report rates over the seeds it solved."""
     record: int = 0
@@ -363,6 +369,8 @@ class EvalConfig:
         check_task(self.task)
         if self.max_episode_steps is not None and self.max_episode_steps < 1:
             raise ValueError(f"--max-episode-steps must be >= 1, got {self.max_episode_steps}")
+        if self.gripper_threshold is not None and not 0.0 < self.gripper_threshold < 1.0:
+            raise ValueError(f"--gripper-threshold must be in (0, 1), got {self.gripper_threshold}")
         if self.condition not in ("nominal", "perturbed"):
             raise ValueError(f"--condition must be 'nominal' or 'perturbed', got {self.condition!r}")
         if self.expert == (self.policy is not None):

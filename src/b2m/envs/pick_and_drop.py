@@ -35,7 +35,7 @@ class PickAndDropEnv(TabletopEnv):
 
     **info** ``ee_pos``, ``object_pos``, ``target_pos`` (the bin's floor centre), each a
     float 3-vector in metres; ``grasped``; ``grasp_success`` (the cylinder was lifted at
-    least 2 cm while held at some point); ``drop_success`` (the cylinder rests inside the
+    least 2 cm while the gripper was closed, at some point); ``drop_success`` (the cylinder rests inside the
     bin, not held); ``success`` (= ``drop_success``).
 
     Grasping: when the fingers close with the cylinder between them, a weld constraint

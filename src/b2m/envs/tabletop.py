@@ -10,6 +10,11 @@ from __future__ import annotations
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # must precede `import mujoco`: headless rendering
+# Mesa's llvmpipe (the CPU rasteriser behind EGL here) spreads each frame over worker threads; at
+# 64-128 px the hand-offs cost more than the drawing, and our eval workers already use every core.
+# Rasterising in the calling thread halves the render time and gives bit-identical frames.
+# Mesa reads this when the first GL context is made; set it yourself to override.
+os.environ.setdefault("LP_NUM_THREADS", "0")
 
 from dataclasses import dataclass
 from typing import Any
@@ -271,7 +276,8 @@ class TabletopEnv(gym.Env):
             m.eq_data[self._weld, 6:10] = rel_q
             d.eq_active[self._weld] = 1
             self._grasped = True
-        if self._grasped and self.object_pos[2] > scene.OBJECT_HALF_HEIGHT + 0.02:
+        # Counted with the gripper closed, weld or not: fingers can also lift the cylinder by friction.
+        if self._closed and self.object_pos[2] > scene.OBJECT_HALF_HEIGHT + 0.02:
             self._ever_lifted = True
 
     def _info(self) -> dict[str, Any]:

@@ -46,7 +46,7 @@ class Preset:
 
 
 PRESETS = {
-    "paper": Preset(6, 800, 120, 60, 3000, 2500, 2500, 100),
+    "paper": Preset(6, 800, 120, 60, 3000, 2500, 4000, 100),
     "quick": Preset(6, 300, 40, 20, 400, 400, 400, 20, eval_every=100),  # 4.4 min measured on 2 cores
     "smoke": Preset(2, 30, 3, 2, 6, 6, 6, 2, batch_size=8, eval_every=6, videos=1),
 }

@@ -62,7 +62,8 @@ def _make_agent(cfg: EvalConfig):
 
     return load_policy(cfg.policy, encoder=cfg.encoder, density=cfg.density,
                        recovery=RecoveryConfig(mode=cfg.recovery_mode, eta=cfg.eta),
-                       gate=GateConfig(mode=cfg.gate_mode, eps=cfg.eps, tau=cfg.tau))
+                       gate=GateConfig(mode=cfg.gate_mode, eps=cfg.eps, tau=cfg.tau),
+                       gripper_threshold=cfg.gripper_threshold)
 
 
 def run_episode(cfg: EvalConfig, i: int, agent=None, env=None, manifold: np.ndarray | None = None) -> dict[str, Any]:

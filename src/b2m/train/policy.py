@@ -10,6 +10,7 @@ from torch.nn import functional as F
 
 from b2m.config import TrainPolicyConfig, to_json_dict
 from b2m.data.arrays import FlatEpisodes
+from b2m.models.checkpoint import load_model, read_run_config, write_json
 from b2m.models.policy import BCPolicy, PolicyConfig, bc_loss
 from b2m.train.common import Loop, fit, start_run
 
@@ -72,6 +73,35 @@ def run(cfg: TrainPolicyConfig) -> dict[str, Any]:
     train_cfg = {**to_json_dict(cfg), "image_size": size, "task": task}
     loop = Loop("policy", model, train_cfg, batch, loss, evaluate)
     metrics = fit(loop, cfg.out, cfg.steps, cfg.lr, cfg.eval_every, cfg.resume, desc=f"train policy ({cfg.backbone})")
+    best, _ = load_model(cfg.out, "policy")
+    calib = calibrate_gripper(best, valid, vi, va, cfg.gripper_quantile)  # type: ignore[arg-type]
+    run_cfg = read_run_config(cfg.out, "policy")
+    run_cfg["calibration"] = calib
+    write_json(cfg.out / "config.json", run_cfg)
     print(f"policy: best valid loss {metrics['best_valid']:.4f} at step {metrics['best_step']} "
-          f"({metrics['train_time_s']:.0f} s)")
-    return metrics
+          f"({metrics['train_time_s']:.0f} s); close threshold {calib['gripper_threshold']:.3f} "
+          f"from {calib['close_moments']} held-out close moments")
+    return {**metrics, "calibration": calib}
+
+
+@torch.no_grad()
+def calibrate_gripper(model: BCPolicy, valid: FlatEpisodes, img: np.ndarray, act: np.ndarray, q: float) -> dict[str, Any]:
+    """The probability at which the policy commands "close": the q-quantile of p(close) at held-out close moments.
+
+    A demonstration closes the gripper once, at the bottom of its descent, after several
+    open-gripper frames that look almost the same. BC then learns p(close) of about
+    1 / (frames at the bottom), well under 0.5 (median 0.24 on our held-out demos), and a
+    0.5 threshold makes it hover over the object without closing. Placing the threshold
+    where the held-out close moments lie fixes that without a hand-tuned number. q = 0, or
+    data without close moments (push), keep the authors' 0.5.
+    """
+    open_in = valid.gripper[img, 0] < 0.5
+    closes = open_in & (valid.actions[act, 3] >= 0.5)  # open-gripper frames whose label closes
+    n = int(closes.sum())
+    if q == 0 or n == 0:
+        return {"gripper_threshold": 0.5, "gripper_quantile": q, "close_moments": n}
+    i = img[closes.numpy()]
+    p = model.to_action(model(valid.to_float(i), valid.gripper[i]))[:, 3].numpy()
+    thr = float(np.quantile(p, q))
+    return {"gripper_threshold": thr, "gripper_quantile": q, "close_moments": n,
+            "p_close_median": float(np.median(p))}
