@@ -34,7 +34,10 @@ def main() -> None:
     a = p.parse_args()
     torch.set_num_threads(2)
     r: dict = {"task": a.task}
-    r["encoder"] = diagnose_encoder(a.encoder, [a.explore, a.data], a.encoder)["datasets"]
+    # Written beside the benchmark's results, never into the run folder, whose diagnostics.json
+    # (all datasets, from training) the reproduce report reads.
+    diag_dir = (a.out.parent if a.out else Path("benchmarks/results")) / f"encoder-diagnostics-{a.task}"
+    r["encoder"] = diagnose_encoder(a.encoder, [a.explore, a.data], diag_dir)["datasets"]
     aug = b2m.load_policy(a.policy, encoder=a.encoder, density=a.density)
     r["calibration"] = {"eps": aug.gate.eps, "tau": aug.gate.tau, "eta": aug.recovery.eta}
     with open_dataset(a.data) as ds:

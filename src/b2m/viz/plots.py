@@ -52,7 +52,7 @@ def density_slice(policy, first_obs: dict[str, Any], heights: dict[int, float], 
         b = scene.BIN_POS[:2] - home[:2]
         ax.add_patch(plt.Circle(b, scene.BIN_INNER_RADIUS, fill=False, color="gold", lw=1.5))
         ax.plot(0, 0, "r*", ms=9)
-        ax.set_title(f"log rho(z | o_0, g={g}) at z_z = {heights[g] * 100:.1f} cm; arrows: pi_R direction")
+        ax.set_title(f"log rho(z | o_0, g={g}) at z_z = {heights[g] * 100:.1f} cm\narrows: pi_R direction", fontsize=10)
         ax.set_xlabel("z_x (m)")
         ax.set_ylabel("z_y (m)")
         fig.colorbar(im, ax=ax, shrink=0.8)
