@@ -23,7 +23,7 @@ from tqdm import tqdm
 
 from b2m.data import Dataset, open_dataset
 from b2m.data.arrays import FlatEpisodes
-from b2m.models.checkpoint import RunError, save_model, save_tensors, write_json
+from b2m.models.checkpoint import RunError, read_run_config, save_model, save_tensors, write_json
 
 
 @dataclass
@@ -154,6 +154,13 @@ def fit(loop: Loop, out: Path, steps: int, lr: float, eval_every: int, resume: b
                 checkpoint(step)
     # The model in memory is the last one; callers that need the best reload it from disk.
     return metrics
+
+
+def write_calibration(out: Path, kind: str, calib: dict[str, Any]) -> None:
+    """Store values calibrated after training in the run's config.json, under ``calibration``."""
+    run_cfg = read_run_config(out, kind)
+    run_cfg["calibration"] = calib
+    write_json(Path(out) / "config.json", run_cfg)
 
 
 def cosine_lr(lr: float, step: int, steps: int, final_fraction: float = 0.1) -> float:

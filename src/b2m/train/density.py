@@ -16,10 +16,10 @@ import torch
 from b2m.config import TrainDensityConfig, to_json_dict
 from b2m.data import Dataset
 from b2m.data.arrays import FlatEpisodes
-from b2m.models.checkpoint import load_model, read_run_config, write_json
+from b2m.models.checkpoint import load_model
 from b2m.models.density import DensityConfig, DensityNet, density_loss
 from b2m.recovery.policy import file_digest
-from b2m.train.common import Loop, fit, start_run
+from b2m.train.common import Loop, fit, start_run, write_calibration
 from b2m.train.encoder import encode_all
 
 
@@ -92,9 +92,7 @@ def run(cfg: TrainDensityConfig) -> dict[str, Any]:
     metrics = fit(loop, cfg.out, cfg.steps, cfg.lr, cfg.eval_every, cfg.resume, desc="train density")
     best, _ = load_model(cfg.out, "density")
     calib.update(calibrate(best, valid, z_valid, train, cfg.calibration_quantile))
-    run_cfg = read_run_config(cfg.out, "density")
-    run_cfg["calibration"] = calib
-    write_json(Path(cfg.out) / "config.json", run_cfg)
+    write_calibration(cfg.out, "density", calib)
     print(f"density: best valid NLL {metrics['best_valid']:.3f} at step {metrics['best_step']}; "
           f"eps = {calib['eps_log']:.3f} (q = {cfg.calibration_quantile}), eta = {calib['eta'] * 100:.2f} cm/step")
     return {**metrics, "calibration": calib}

@@ -10,9 +10,9 @@ from torch.nn import functional as F
 
 from b2m.config import TrainPolicyConfig, to_json_dict
 from b2m.data.arrays import FlatEpisodes
-from b2m.models.checkpoint import load_model, read_run_config, write_json
+from b2m.models.checkpoint import load_model
 from b2m.models.policy import BCPolicy, PolicyConfig, bc_loss
-from b2m.train.common import Loop, fit, start_run
+from b2m.train.common import Loop, fit, start_run, write_calibration
 
 
 def shifted_pairs(eps: FlatEpisodes, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -75,9 +75,7 @@ def run(cfg: TrainPolicyConfig) -> dict[str, Any]:
     metrics = fit(loop, cfg.out, cfg.steps, cfg.lr, cfg.eval_every, cfg.resume, desc=f"train policy ({cfg.backbone})")
     best, _ = load_model(cfg.out, "policy")
     calib = calibrate_gripper(best, valid, vi, va, cfg.gripper_quantile)  # type: ignore[arg-type]
-    run_cfg = read_run_config(cfg.out, "policy")
-    run_cfg["calibration"] = calib
-    write_json(cfg.out / "config.json", run_cfg)
+    write_calibration(cfg.out, "policy", calib)
     print(f"policy: best valid loss {metrics['best_valid']:.4f} at step {metrics['best_step']} "
           f"({metrics['train_time_s']:.0f} s); close threshold {calib['gripper_threshold']:.3f} "
           f"from {calib['close_moments']} held-out close moments")
