@@ -19,18 +19,22 @@ from b2m.evaluate.rollout import evaluate
 from b2m.models.checkpoint import read_run_config, write_json
 
 
-def variants(cal: dict, runs: Path) -> dict[str, dict]:
-    """The grid, around the calibrated defaults (eps = 5% quantile of held-out log rho, tau 0.5, eta = median step).
+def variants(cal: dict, grip: dict, runs: Path) -> dict[str, dict]:
+    """The grid, around the calibrated defaults (eps = 5% quantile of held-out log rho, tau 0.5, eta = median step;
+    the policy's close and release thresholds, ``grip``).
 
     A density run ``density-pick-and-drop-short`` beside the reproduced one (e.g. trained with
     ``b2m train density --steps 2500 --lr 5e-4``) adds a row for it.
     """
     eps, eta = cal["eps_log"], cal["eta"]
+    one = grip.get("gripper_threshold", 0.5)
     grid: dict[str, dict] = {
         "BC alone": {"encoder": None, "density": None},
         "BC alone, close at p >= 0.5": {"encoder": None, "density": None, "gripper_threshold": 0.5},
+        "BC alone, one threshold (release = close)": {"encoder": None, "density": None, "release_threshold": one},
         "default": {},
         "default, close at p >= 0.5": {"gripper_threshold": 0.5},
+        "default, one threshold (release = close)": {"release_threshold": one},
         "paper-recovery (eta grad rho)": {"recovery_mode": "density"},
         "paper-gate (sigmoid((rho+eps)/tau))": {"gate_mode": "density"},
         "paper-both": {"recovery_mode": "density", "gate_mode": "density"},
@@ -62,7 +66,7 @@ def main() -> None:
     a = p.parse_args()
     runs = a.results / "runs"
     cal = read_run_config(runs / "density-pick-and-drop")["calibration"]
-    grid = variants(cal, runs)
+    grid = variants(cal, read_run_config(runs / a.policy).get("calibration", {}), runs)
     names = a.variants or list(grid)
     unknown = [n for n in names if n not in grid]
     if unknown:

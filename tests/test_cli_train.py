@@ -37,6 +37,7 @@ def test_run_folders_are_complete(runs):
     assert np.isfinite(calib["eps_log"]) and calib["eta"] > 0
     grip = json.loads((runs[1] / "config.json").read_text())["calibration"]
     assert 0 < grip["gripper_threshold"] < 1 and grip["close_moments"] >= 0
+    assert 0 < grip["release_threshold"] < 1 and grip["carry_frames"] >= 0
 
 
 def test_policies_act_in_the_env(runs):

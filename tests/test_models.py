@@ -8,6 +8,8 @@ from b2m.models.common import as_image_batch
 from b2m.models.density import DensityConfig, DensityNet, make_mixture
 from b2m.models.encoder import Encoder, EncoderConfig, equivariance_loss
 from b2m.models.policy import BCPolicy, PolicyConfig
+from b2m.train.policy import calibrate_gripper, shifted_pairs
+from b2m.data.arrays import FlatEpisodes
 from b2m.recovery import BCAgent, Gate, GateConfig, RecoveryConfig, RecoveryPolicy
 
 
@@ -103,6 +105,48 @@ def test_gripper_command_is_thresholded_probability():
     assert below.act(obs)[0][3] == 1.0 and above.act(obs)[0][3] == 0.0
     with pytest.raises(ValueError, match="gripper_threshold"):
         BCAgent(bc, gripper_threshold=1.0)
+
+
+def test_closed_gripper_uses_the_release_threshold():
+    torch.manual_seed(0)
+    bc = BCPolicy(PolicyConfig(use_gripper=True)).eval()
+    img = _images(1)
+    closed = {"image": img[0].numpy(), "gripper": np.ones(1, np.float32)}
+    p = float(bc.predict(img, torch.ones(1, 1))[0, 3])
+    lo, hi = max(p - 1e-3, 1e-6), min(p + 1e-3, 1 - 1e-6)
+    # While closed, only the release threshold matters: the close threshold is the other side of p.
+    assert BCAgent(bc, gripper_threshold=hi, release_threshold=lo).act(closed)[0][3] == 1.0
+    assert BCAgent(bc, gripper_threshold=lo, release_threshold=hi).act(closed)[0][3] == 0.0
+    opened = {"image": img[0].numpy(), "gripper": np.zeros(1, np.float32)}
+    q = float(bc.predict(img, torch.zeros(1, 1))[0, 3])
+    assert BCAgent(bc, gripper_threshold=max(q - 1e-3, 1e-6), release_threshold=1 - 1e-6).act(opened)[0][3] == 1.0
+    with pytest.raises(ValueError, match="release_threshold"):
+        BCAgent(bc, release_threshold=0.0)
+
+
+def test_gripper_calibration_uses_close_and_release_moments():
+    torch.manual_seed(0)
+    bc = BCPolicy(PolicyConfig(use_gripper=True)).eval()
+    # 4 episodes of 8 steps: open for 3, close on step 3, closed until the release on step 6.
+    g = np.tile([0, 0, 0, 0, 1, 1, 1, 0], 4).astype(np.float32)[:, None]
+    a = np.zeros((32, 4), np.float32)
+    a[:, 3] = np.tile([0, 0, 0, 1, 1, 1, 0, 0], 4)
+    eps = FlatEpisodes(names=list("abcd"), images=_images(32), gripper=torch.from_numpy(g), actions=torch.from_numpy(a),
+                       ee_pos=np.zeros((32, 3)), starts=np.arange(0, 32, 8), lengths=np.full(4, 8))
+    vi, va = shifted_pairs(eps, 0)
+    with torch.no_grad():
+        p = bc.to_action(bc(eps.to_float(vi), eps.gripper[vi]))[:, 3].numpy()
+    c = calibrate_gripper(bc, eps, vi, va, q=0.25, release_q=0.1)
+    carrying = np.concatenate([p[4::8], p[5::8]])  # closed, and the label keeps it closed
+    assert c["close_moments"] == 4 and c["carry_frames"] == 8 and c["release_moments"] == 4
+    assert np.isclose(c["gripper_threshold"], np.quantile(p[3::8], 0.25), atol=1e-6)
+    assert np.isclose(c["release_threshold"], np.quantile(carrying, 0.1), atol=1e-6)
+    one = calibrate_gripper(bc, eps, vi, va, q=0.25, release_q=0.0)
+    assert one["release_threshold"] == one["gripper_threshold"]
+    held = FlatEpisodes(**{**eps.__dict__, "gripper": torch.ones(32, 1), "actions": torch.ones(32, 4)})
+    never = calibrate_gripper(bc, held, vi, va, q=0.25, release_q=0.1)  # push: held closed, never released
+    assert never["release_moments"] == 0 and never["release_threshold"] == never["gripper_threshold"] == 0.5
+    assert calibrate_gripper(bc, eps, vi, va, q=0.0, release_q=0.0)["gripper_threshold"] == 0.5
 
 
 @pytest.mark.parametrize("mode", ["log", "density"])

@@ -207,6 +207,9 @@ class TrainPolicyConfig:
     """Random-shift augmentation in pixels (the paper: none; 4 measured much better, see the README)."""
     gripper_quantile: float = 0.25
     """Calibrate the close threshold as this quantile of p(close) at held-out close moments; 0 keeps 0.5 (the authors')."""
+    release_quantile: float = 0.02
+    """Calibrate the release threshold (used while the gripper is closed) as this quantile of p(close) over held-out
+    carrying frames; 0 uses the close threshold for both."""
     eval_every: int = 250
     """Evaluate on the valid episodes (and keep the best) every this many steps."""
     seed: int = 0
@@ -230,6 +233,8 @@ class TrainPolicyConfig:
             raise ValueError(f"--augment-shift must be >= 0, got {self.augment_shift}")
         if not 0.0 <= self.gripper_quantile < 1.0:
             raise ValueError(f"--gripper-quantile must be in [0, 1), got {self.gripper_quantile}")
+        if not 0.0 <= self.release_quantile < 1.0:
+            raise ValueError(f"--release-quantile must be in [0, 1), got {self.release_quantile}")
 
 
 @dataclass(frozen=True)
@@ -357,6 +362,9 @@ class EvalConfig:
     """Gate temperature; default 0.5 for the log gate."""
     gripper_threshold: float | None = None
     """p(close) at which BC closes the gripper; default: calibrated when the policy was trained (0.5: the authors')."""
+    release_threshold: float | None = None
+    """While the gripper is closed, BC opens it when p(close) falls below this; default: calibrated when the policy
+    was trained, else the close threshold."""
     solved_by: Path | None = None
     """An earlier eval JSON (e.g. nominal BC): also report rates over the seeds it solved."""
     record: int = 0
@@ -371,6 +379,8 @@ class EvalConfig:
             raise ValueError(f"--max-episode-steps must be >= 1, got {self.max_episode_steps}")
         if self.gripper_threshold is not None and not 0.0 < self.gripper_threshold < 1.0:
             raise ValueError(f"--gripper-threshold must be in (0, 1), got {self.gripper_threshold}")
+        if self.release_threshold is not None and not 0.0 < self.release_threshold < 1.0:
+            raise ValueError(f"--release-threshold must be in (0, 1), got {self.release_threshold}")
         if self.condition not in ("nominal", "perturbed"):
             raise ValueError(f"--condition must be 'nominal' or 'perturbed', got {self.condition!r}")
         if self.expert == (self.policy is not None):

@@ -63,7 +63,7 @@ def _make_agent(cfg: EvalConfig):
     return load_policy(cfg.policy, encoder=cfg.encoder, density=cfg.density,
                        recovery=RecoveryConfig(mode=cfg.recovery_mode, eta=cfg.eta),
                        gate=GateConfig(mode=cfg.gate_mode, eps=cfg.eps, tau=cfg.tau),
-                       gripper_threshold=cfg.gripper_threshold)
+                       gripper_threshold=cfg.gripper_threshold, release_threshold=cfg.release_threshold)
 
 
 def run_episode(cfg: EvalConfig, i: int, agent=None, env=None, manifold: np.ndarray | None = None) -> dict[str, Any]:

@@ -112,24 +112,28 @@ def _check_obs(obs: dict[str, Any]) -> None:
 class BCAgent:
     """Plain BC behind the same reset/act interface as :class:`AugmentedPolicy`.
 
-    The gripper command is 1 (close) when BC's p(close) reaches ``gripper_threshold``, else 0.
+    The gripper command is 1 (close) when BC's p(close) reaches the threshold of the
+    current gripper state, else 0: ``gripper_threshold`` while open, ``release_threshold``
+    (default: the same) while closed.
     """
 
-    def __init__(self, bc: BCPolicy, gripper_threshold: float = 0.5) -> None:
-        if not 0.0 < gripper_threshold < 1.0:
-            raise ValueError(f"gripper_threshold must be in (0, 1), got {gripper_threshold}")
+    def __init__(self, bc: BCPolicy, gripper_threshold: float = 0.5, release_threshold: float | None = None) -> None:
+        release_threshold = gripper_threshold if release_threshold is None else release_threshold
+        for name, v in (("gripper_threshold", gripper_threshold), ("release_threshold", release_threshold)):
+            if not 0.0 < v < 1.0:
+                raise ValueError(f"{name} must be in (0, 1), got {v}")
         self.bc = bc.eval()
-        self.gripper_threshold = gripper_threshold
+        self.gripper_threshold, self.release_threshold = gripper_threshold, release_threshold
 
     def reset(self, first_obs: dict[str, Any]) -> None:
         _check_obs(first_obs)
 
     @torch.no_grad()
     def bc_action(self, x: torch.Tensor, gripper: np.ndarray) -> np.ndarray:
-        """BC's action: xyz in metres and the gripper bit, thresholded at ``gripper_threshold``."""
+        """BC's action: xyz in metres and the gripper bit, thresholded for the current gripper state."""
         g = torch.as_tensor(np.asarray(gripper, np.float32)).view(1, 1)
         a = self.bc.to_action(self.bc(x, g))[0].numpy()
-        a[3] = float(a[3] >= self.gripper_threshold)
+        a[3] = float(a[3] >= (self.release_threshold if float(g) >= 0.5 else self.gripper_threshold))
         return a
 
     def act(self, obs: dict[str, Any]) -> tuple[np.ndarray, dict[str, Any]]:
@@ -143,8 +147,8 @@ class AugmentedPolicy(BCAgent):
 
     def __init__(self, bc: BCPolicy, encoder: Encoder, density: DensityNet, recovery: RecoveryConfig = RecoveryConfig(),
                  gate: GateConfig = GateConfig(), calibration: dict[str, float] | None = None,
-                 gripper_threshold: float = 0.5) -> None:
-        super().__init__(bc, gripper_threshold)
+                 gripper_threshold: float = 0.5, release_threshold: float | None = None) -> None:
+        super().__init__(bc, gripper_threshold, release_threshold)
         sizes = {bc.cfg.image_size, encoder.cfg.image_size, density.cfg.image_size}
         if len(sizes) != 1:
             raise ValueError(f"the policy, encoder and density expect different image sizes {sorted(sizes)}; "
@@ -188,19 +192,23 @@ def file_digest(path: Path) -> str:
 
 def load_policy(run_dir: str | Path, encoder: str | Path | None = None, density: str | Path | None = None,
                 recovery: RecoveryConfig = RecoveryConfig(), gate: GateConfig = GateConfig(),
-                gripper_threshold: float | None = None) -> BCAgent:
+                gripper_threshold: float | None = None, release_threshold: float | None = None) -> BCAgent:
     """Plain BC from a policy run; with ``encoder`` and ``density`` runs, the augmented policy.
 
-    ``gripper_threshold`` None takes the one calibrated when the policy was trained (0.5 for
-    runs without a calibration).
+    ``gripper_threshold`` and ``release_threshold`` None take those calibrated when the policy
+    was trained (0.5 for runs without a calibration; the close threshold for runs calibrated
+    before release thresholds existed, and when only ``gripper_threshold`` is given).
     """
     bc, bcfg = load_model(run_dir, "policy")
+    calib = bcfg.get("calibration", {})
     if gripper_threshold is None:
-        gripper_threshold = float(bcfg.get("calibration", {}).get("gripper_threshold", 0.5))
+        gripper_threshold = float(calib.get("gripper_threshold", 0.5))
+        if release_threshold is None:
+            release_threshold = calib.get("release_threshold")
     if (encoder is None) != (density is None):
         raise ValueError("pass both encoder and density run folders for BC+recovery, or neither for plain BC")
     if encoder is None:
-        return BCAgent(bc, gripper_threshold)  # type: ignore[arg-type]
+        return BCAgent(bc, gripper_threshold, release_threshold)  # type: ignore[arg-type]
     enc, _ = load_model(encoder, "encoder")
     dens, dcfg = load_model(density, "density")
     want = dcfg.get("encoder_digest")
@@ -208,4 +216,4 @@ def load_policy(run_dir: str | Path, encoder: str | Path | None = None, density:
         raise RunError(f"{density} was trained on the latents of another encoder than {encoder} "
                        f"(it names {dcfg.get('encoder_run')}); pass that encoder, or retrain the density")
     return AugmentedPolicy(bc, enc, dens, recovery, gate, dcfg.get("calibration"),  # type: ignore[arg-type]
-                           gripper_threshold)
+                           gripper_threshold, release_threshold)

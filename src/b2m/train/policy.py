@@ -74,32 +74,49 @@ def run(cfg: TrainPolicyConfig) -> dict[str, Any]:
     loop = Loop("policy", model, train_cfg, batch, loss, evaluate)
     metrics = fit(loop, cfg.out, cfg.steps, cfg.lr, cfg.eval_every, cfg.resume, desc=f"train policy ({cfg.backbone})")
     best, _ = load_model(cfg.out, "policy")
-    calib = calibrate_gripper(best, valid, vi, va, cfg.gripper_quantile)  # type: ignore[arg-type]
+    calib = calibrate_gripper(best, valid, vi, va, cfg.gripper_quantile, cfg.release_quantile)  # type: ignore[arg-type]
     write_calibration(cfg.out, "policy", calib)
     print(f"policy: best valid loss {metrics['best_valid']:.4f} at step {metrics['best_step']} "
           f"({metrics['train_time_s']:.0f} s); close threshold {calib['gripper_threshold']:.3f} "
-          f"from {calib['close_moments']} held-out close moments")
+          f"from {calib['close_moments']} held-out close moments, release threshold {calib['release_threshold']:.3f} "
+          f"from {calib['carry_frames']} carrying frames")
     return {**metrics, "calibration": calib}
 
 
 @torch.no_grad()
-def calibrate_gripper(model: BCPolicy, valid: FlatEpisodes, img: np.ndarray, act: np.ndarray, q: float) -> dict[str, Any]:
-    """The probability at which the policy commands "close": the q-quantile of p(close) at held-out close moments.
+def calibrate_gripper(model: BCPolicy, valid: FlatEpisodes, img: np.ndarray, act: np.ndarray, q: float,
+                      release_q: float = 0.0) -> dict[str, Any]:
+    """The probabilities at which the policy commands "close" and, once closed, "open".
 
     A demonstration closes the gripper once, at the bottom of its descent, after several
     open-gripper frames that look almost the same. BC then learns p(close) of about
     1 / (frames at the bottom), well under 0.5 (median 0.24 on our held-out demos), and a
-    0.5 threshold makes it hover over the object without closing. Placing the threshold
-    where the held-out close moments lie fixes that without a hand-tuned number. q = 0, or
-    data without close moments (push), keep the authors' 0.5.
+    0.5 threshold makes it hover over the object without closing. The close threshold is
+    the q-quantile of p(close) at held-out close moments; q = 0, or data without close
+    moments (push), keep the authors' 0.5.
+
+    Release needs its own threshold. While the gripper is closed, it opens when p(close)
+    falls below the release threshold: the ``release_q``-quantile of p(close) over held-out
+    carrying frames (closed, and the label keeps it closed), i.e. the highest threshold that
+    at most that fraction of carrying frames would trip. A single close threshold far below
+    BC's p(close) over the bin (0.11 for some seeds) never opened there; the release
+    moments themselves are a worse guide, since in closed loop, and with shifted actions
+    most of all, p(close) over the bin stays well above its value on the demonstrations.
+    release_q = 0, or data that never release (push), use the close threshold for both.
     """
-    open_in = valid.gripper[img, 0] < 0.5
-    closes = open_in & (valid.actions[act, 3] >= 0.5)  # open-gripper frames whose label closes
-    n = int(closes.sum())
-    if q == 0 or n == 0:
-        return {"gripper_threshold": 0.5, "gripper_quantile": q, "close_moments": n}
-    i = img[closes.numpy()]
-    p = model.to_action(model(valid.to_float(i), valid.gripper[i]))[:, 3].numpy()
-    thr = float(np.quantile(p, q))
-    return {"gripper_threshold": thr, "gripper_quantile": q, "close_moments": n,
-            "p_close_median": float(np.median(p))}
+    def p_close(mask: torch.Tensor) -> np.ndarray:
+        i = img[mask.numpy()]
+        return model.to_action(model(valid.to_float(i), valid.gripper[i]))[:, 3].numpy()
+
+    closed_in, close_label = valid.gripper[img, 0] >= 0.5, valid.actions[act, 3] >= 0.5
+    closes, carries = ~closed_in & close_label, closed_in & close_label
+    n, n_carry, n_rel = int(closes.sum()), int(carries.sum()), int((closed_in & ~close_label).sum())
+    out: dict[str, Any] = {"gripper_threshold": 0.5, "gripper_quantile": q, "close_moments": n,
+                           "release_quantile": release_q, "carry_frames": n_carry, "release_moments": n_rel}
+    if q > 0 and n > 0:
+        p = p_close(closes)
+        out.update(gripper_threshold=float(np.quantile(p, q)), p_close_median=float(np.median(p)))
+    out["release_threshold"] = out["gripper_threshold"]
+    if release_q > 0 and n_carry > 0 and n_rel > 0:
+        out["release_threshold"] = float(np.quantile(p_close(carries), release_q))
+    return out
