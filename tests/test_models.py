@@ -3,14 +3,14 @@ import pytest
 import torch
 from torch import distributions as D
 
+from b2m.data.arrays import FlatEpisodes
 from b2m.models.checkpoint import RunError, load_model, save_model
 from b2m.models.common import as_image_batch
 from b2m.models.density import DensityConfig, DensityNet, make_mixture
 from b2m.models.encoder import Encoder, EncoderConfig, equivariance_loss
 from b2m.models.policy import BCPolicy, PolicyConfig
-from b2m.train.policy import calibrate_gripper, shifted_pairs
-from b2m.data.arrays import FlatEpisodes
 from b2m.recovery import BCAgent, Gate, GateConfig, RecoveryConfig, RecoveryPolicy
+from b2m.train.policy import calibrate_gripper, shifted_pairs
 
 
 def _images(b=2, s=64):
@@ -124,7 +124,7 @@ def test_closed_gripper_uses_the_release_threshold():
         BCAgent(bc, release_threshold=0.0)
 
 
-def test_gripper_calibration_uses_close_and_release_moments():
+def test_gripper_calibration_uses_close_moments_and_carrying_frames():
     torch.manual_seed(0)
     bc = BCPolicy(PolicyConfig(use_gripper=True)).eval()
     # 4 episodes of 8 steps: open for 3, close on step 3, closed until the release on step 6.
