@@ -51,8 +51,9 @@ def main() -> None:
     r = {}
     for backbone in ("cnn", "resnet18"):
         bc = BCPolicy(PolicyConfig(backbone=backbone)).eval()
-        lb = act_latency(BCAgent(bc), obs)
-        la = act_latency(AugmentedPolicy(bc, enc, dens, calibration=dcfg["calibration"]), obs)
+        aug = AugmentedPolicy(bc, enc, dens, calibration=dcfg["calibration"])
+        lat = act_latency({"bc": BCAgent(bc), "bc_recovery": aug}, obs)
+        lb, la = lat["bc"], lat["bc_recovery"]
         r[backbone] = {"train_steps_per_s_batch64": train_speed(backbone), "act_bc": lb, "act_bc_recovery": la,
                        "ratio_median": la["median_ms"] / lb["median_ms"], "ratio_p99": la["p99_ms"] / lb["p99_ms"]}
         print(backbone, r[backbone], flush=True)

@@ -47,7 +47,7 @@ def main() -> None:
         print("recovery", r["recovery_alone"], flush=True)
     bc = b2m.load_policy(a.policy)
     obs, _ = make_env(a.task).reset(seed=0)
-    r["latency"] = {"bc": act_latency(bc, obs), "bc_recovery": act_latency(aug, obs)}
+    r["latency"] = act_latency({"bc": bc, "bc_recovery": aug}, obs)
     r["latency"]["ratio_median"] = r["latency"]["bc_recovery"]["median_ms"] / r["latency"]["bc"]["median_ms"]
     out = a.out or Path(f"benchmarks/results/method-{a.task}.json")
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -89,6 +89,22 @@ def test_time_limit_override(tmp_path):
     assert [r["length"] for r in recs] == [7, 7]
 
 
+def test_step_hook_sees_every_step_and_the_push():
+    from b2m.evaluate.rollout import run_episode
+
+    cfg = EvalConfig(task="pick-and-drop", expert=True, condition="perturbed", episodes=1, workers=1,
+                     max_episode_steps=50)
+    seen = []
+    rec = run_episode(cfg, 0, env=make_env("pick-and-drop", max_episode_steps=50),
+                      on_step=lambda t, info, a, pinfo, forced: seen.append((t, forced, a.copy())))
+    assert [t for t, _, _ in seen] == list(range(rec["length"]))
+    p = cfg.perturbation
+    forced = [f for _, f, _ in seen]
+    assert forced == [p.start_step <= t < p.start_step + p.push_steps + p.pause_steps for t in range(rec["length"])]
+    push = np.array([a for t, f, a in seen if f and t < p.start_step + p.push_steps])
+    assert np.allclose(push[:, 3], 0.0) and np.allclose(np.linalg.norm(push[:, :2], axis=1).sum(), p.magnitude, atol=1e-5)
+
+
 def test_worker_count_does_not_change_results(trained, tmp_path):
     enc, bc, den = trained
     outs = []

@@ -8,17 +8,21 @@ from typing import Any
 import numpy as np
 
 
-def act_latency(agent: Any, obs: dict[str, np.ndarray], n: int = 300, warmup: int = 20) -> dict[str, float]:
-    """Median and 99th percentile of ``agent.act(obs)`` in milliseconds, after ``reset(obs)`` and a warm-up.
+def act_latency(agents: dict[str, Any], obs: dict[str, np.ndarray], n: int = 300, warmup: int = 20) -> dict[str, dict[str, float]]:
+    """Median and 99th percentile of each agent's ``act(obs)`` in milliseconds, after ``reset(obs)`` and a warm-up.
 
-    The warm-up keeps one-off costs (allocator growth, lazy kernel selection) out of the figures.
+    The agents take turns call by call, so a slow patch of a shared machine slows them all
+    alike and their ratio stays fair. The warm-up keeps one-off costs (allocator growth,
+    lazy kernel selection) out of the figures.
     """
-    agent.reset(obs)
-    for _ in range(warmup):
-        agent.act(obs)
-    ms = np.empty(n)
+    for agent in agents.values():
+        agent.reset(obs)
+        for _ in range(warmup):
+            agent.act(obs)
+    ms = {name: np.empty(n) for name in agents}
     for k in range(n):
-        t = time.perf_counter()
-        agent.act(obs)
-        ms[k] = (time.perf_counter() - t) * 1000
-    return {"median_ms": float(np.median(ms)), "p99_ms": float(np.percentile(ms, 99))}
+        for name, agent in agents.items():
+            t = time.perf_counter()
+            agent.act(obs)
+            ms[name][k] = (time.perf_counter() - t) * 1000
+    return {name: {"median_ms": float(np.median(v)), "p99_ms": float(np.percentile(v, 99))} for name, v in ms.items()}

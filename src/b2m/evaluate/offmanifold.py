@@ -24,6 +24,7 @@ class ProbeState:
     object_pos: np.ndarray
     closed: bool
     offset: np.ndarray  # displacement applied (zeros for in-distribution)
+    path_distance: float = 0.0  # from the tip to the nearest point of its episode's whole demonstrated path (m)
 
 
 def sample_probe_states(ds: Dataset, n: int, rng: np.random.Generator, lo: float = 0.05, hi: float = 0.15,
@@ -50,7 +51,9 @@ def sample_probe_states(ds: Dataset, n: int, rng: np.random.Generator, lo: float
         # A held object moves with the gripper; a resting one stays where it is.
         carried = closed and np.linalg.norm(obj[:2] - ee[:2]) < 0.02 and obj[2] > scene.OBJECT_HALF_HEIGHT + 0.005
         obj_displaced = obj + d if carried else obj
-        pairs.append((ProbeState(seed, ee, obj, closed, np.zeros(3)), ProbeState(seed, target, obj_displaced, closed, d)))
+        path = float(np.linalg.norm(ep.ee_pos - target, axis=1).min())
+        pairs.append((ProbeState(seed, ee, obj, closed, np.zeros(3)),
+                      ProbeState(seed, target, obj_displaced, closed, d, path)))
     return pairs
 
 
@@ -74,18 +77,29 @@ def auroc(pos: np.ndarray, neg: np.ndarray) -> float:
     return float((ranks[: len(pos)].sum() - len(pos) * (len(pos) + 1) / 2) / (len(pos) * len(neg)))
 
 
-def ood_auroc(policy: AugmentedPolicy, ds: Dataset, n: int = 200, seed: int = 0) -> dict[str, Any]:
+def ood_auroc(policy: AugmentedPolicy, ds: Dataset, n: int = 200, seed: int = 0, off_path: float = 0.05) -> dict[str, Any]:
+    """AUROC of log rho, demonstrated states against the same states displaced 5-15 cm.
+
+    Also reported over the displaced states at least ``off_path`` from their episode's whole path.
+    """
     env = make_env(ds.task, **ds.env_kwargs)
     rng = np.random.default_rng(seed)
     scores: dict[str, list[float]] = {"in": [], "out": []}
-    for a, b in sample_probe_states(ds, n, rng):
+    pairs = sample_probe_states(ds, n, rng)
+    for a, b in pairs:
         for key, st in (("in", a), ("out", b)):
             first, obs, _ = _place(env, st)
             policy.reset(first)
             scores[key].append(policy.act(obs)[1]["log_rho"])
     env.close()
-    return {"auroc": auroc(scores["in"], scores["out"]), "pairs": n,
-            "log_rho_in_median": float(np.median(scores["in"])), "log_rho_out_median": float(np.median(scores["out"]))}
+    # A state displaced off one demonstrated step can land on a later part of the same path,
+    # where the density is rightly high; this subset is displaced off the whole path.
+    off = np.array([b.path_distance for _, b in pairs]) >= off_path
+    out = np.asarray(scores["out"])
+    return {"auroc": auroc(scores["in"], out), "pairs": n,
+            "log_rho_in_median": float(np.median(scores["in"])), "log_rho_out_median": float(np.median(out)),
+            "off_path_m": off_path, "displaced_off_path": int(off.sum()),
+            "auroc_off_path": auroc(scores["in"], out[off]) if off.any() else None}
 
 
 def manifold_points(ds: Dataset) -> np.ndarray:

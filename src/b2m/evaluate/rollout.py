@@ -14,7 +14,7 @@ import os
 import time
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 from tqdm import tqdm
@@ -66,7 +66,9 @@ def _make_agent(cfg: EvalConfig):
                        gripper_threshold=cfg.gripper_threshold, release_threshold=cfg.release_threshold)
 
 
-def run_episode(cfg: EvalConfig, i: int, agent=None, env=None, manifold: np.ndarray | None = None) -> dict[str, Any]:
+def run_episode(cfg: EvalConfig, i: int, agent=None, env=None, manifold: np.ndarray | None = None,
+                on_step: Callable[..., None] | None = None) -> dict[str, Any]:
+    """Episode i of ``cfg``. ``on_step(t, info, action, policy_info, forced)`` sees every step before it is taken."""
     from b2m.experts import make_expert
 
     seed = eval_seed(cfg.seed, i)
@@ -86,7 +88,7 @@ def run_episode(cfg: EvalConfig, i: int, agent=None, env=None, manifold: np.ndar
     start_ee = info["ee_pos"].copy()
     while not done:
         forced = perturbation_action(p, theta, t) if theta is not None else None
-        rho_bar = None
+        rho_bar, pinfo = None, {}
         if expert is not None:
             a = expert.act(info)  # the demonstrator also watches during the push, then resumes
         else:
@@ -102,6 +104,8 @@ def run_episode(cfg: EvalConfig, i: int, agent=None, env=None, manifold: np.ndar
             trace["perturbed"].append(forced is not None)
             if manifold is not None:
                 trace["dist"].append(float(np.linalg.norm(manifold - info["ee_pos"], axis=1).min()))
+        if on_step is not None:
+            on_step(t, info, a, pinfo, forced is not None)
         obs, _, term, trunc, info = env.step(a)
         if theta is not None and t == p.start_step + p.push_steps - 1:
             push_disp = (info["ee_pos"] - start_ee).tolist()

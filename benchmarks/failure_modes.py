@@ -1,0 +1,122 @@
+"""Why pick-and-drop episodes fail: each episode of one `b2m eval` cell sorted into one outcome.
+
+    python benchmarks/failure_modes.py --results results --condition perturbed --seed 1
+    python benchmarks/failure_modes.py --results results --condition perturbed --seed 1 --bc-only
+
+Same episodes, seeds and protocol as `b2m eval` (``--seed 1`` is disjoint from the tables' seed 0).
+Outcomes, first match wins:
+- drop: the task is done;
+- grasped, no drop: it held the object but ran out of time (or dropped it outside the bin);
+- closed off the object: the first close came where the env cannot grasp, split by whether
+  rho_bar was below 0.5 (the state looked off the demonstrations) at that moment;
+- never closed, stalled: the tip moved under 2 cm in the last 20 steps, over 5 cm from the object;
+- never closed, moving: the rest (still on its way when time ran out).
+For stalled episodes it also reports rho_bar and the cosine between BC's and the recovery's
+xyz actions over those last 20 steps: a cosine near -1 means the two cancel in the blend.
+Writes ``benchmarks/results/failures-<policy>-<condition>-seed<seed>.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+from pathlib import Path
+
+import numpy as np
+
+from b2m.config import EvalConfig
+from b2m.evaluate import rollout
+from b2m.models.checkpoint import write_json
+
+LAST = 20  # steps at the end of an episode in which a stall is measured
+
+
+def grasp_possible(rel: np.ndarray) -> bool:
+    """The env's own grasp test (tabletop._object_in_hand) on tip minus object position."""
+    return bool(np.hypot(rel[0], rel[1]) < 0.016 and -0.045 < rel[2] < 0.012)
+
+
+def _episode(i: int) -> dict:
+    steps: list[dict] = []
+
+    def on_step(t, info, a, pinfo, forced):
+        steps.append({"t": t, "ee": info["ee_pos"].copy(), "rel": info["ee_pos"] - info["object_pos"],
+                      "close": float(a[3]) >= 0.5 and not forced, "rho_bar": pinfo.get("rho_bar"),
+                      "bc": pinfo.get("bc_action"), "rec": pinfo.get("recovery_action")})
+
+    W = rollout._W
+    rec = rollout.run_episode(W["cfg"], i, W["agent"], W["env"], on_step=on_step)
+    return classify(rec, steps)
+
+
+def classify(rec: dict, steps: list[dict]) -> dict:
+    out = {"episode": rec["episode"], "length": rec["length"], "grasp": rec["grasp_success"], "drop": rec["drop_success"]}
+    closes = [s for s in steps if s["close"]]
+    out["first_close_step"] = closes[0]["t"] if closes else None
+    if rec["drop_success"]:
+        out["outcome"] = "drop"
+    elif rec["grasp_success"]:
+        out["outcome"] = "grasped, no drop"
+    elif closes and not grasp_possible(closes[0]["rel"]):
+        rb = closes[0]["rho_bar"]
+        out["outcome"] = "closed off the object" + ("" if rb is None else (", rho_bar < 0.5" if rb < 0.5 else ", rho_bar >= 0.5"))
+        out["close_xy_cm"] = float(np.hypot(*closes[0]["rel"][:2]) * 100)
+    elif closes:
+        out["outcome"] = "closed on the object, no lift"
+    else:
+        tail = steps[-LAST:]
+        moved = float(np.linalg.norm(tail[-1]["ee"] - tail[0]["ee"]))
+        far = float(np.linalg.norm(tail[-1]["rel"]))
+        out["outcome"] = "never closed, stalled" if moved < 0.02 and far > 0.05 else "never closed, moving"
+        out["last_moved_cm"], out["final_object_distance_cm"] = moved * 100, far * 100
+        if tail[0]["rec"] is not None:
+            out["rho_bar_last_mean"] = float(np.mean([s["rho_bar"] for s in tail]))
+            cos = [np.dot(s["bc"][:3], s["rec"]) / (np.linalg.norm(s["bc"][:3]) * np.linalg.norm(s["rec"]) + 1e-12)
+                   for s in tail]
+            out["bc_recovery_cosine_last_mean"] = float(np.mean(cos))
+    return out
+
+
+def summarize(eps: list[dict]) -> dict:
+    counts: dict[str, int] = {}
+    for e in eps:
+        counts[e["outcome"]] = counts.get(e["outcome"], 0) + 1
+    stalled = [e for e in eps if e["outcome"] == "never closed, stalled" and "rho_bar_last_mean" in e]
+    s = {"episodes": len(eps), "outcomes": dict(sorted(counts.items(), key=lambda kv: -kv[1]))}
+    firsts = [e["first_close_step"] for e in eps if e["first_close_step"] is not None]
+    if firsts:
+        s["first_close_step_median"] = float(np.median(firsts))
+    if stalled:
+        s["stalled_rho_bar_last_median"] = float(np.median([e["rho_bar_last_mean"] for e in stalled]))
+        s["stalled_bc_recovery_cosine_median"] = float(np.median([e["bc_recovery_cosine_last_mean"] for e in stalled]))
+    return s
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--results", type=Path, default=Path("results"), help="a `b2m reproduce` folder")
+    p.add_argument("--policy", default="bc-pick-and-drop", help="BC run under <results>/runs")
+    p.add_argument("--condition", default="perturbed", choices=("nominal", "perturbed"))
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--seed", type=int, default=1, help="evaluation seed (the tables use 0)")
+    p.add_argument("--bc-only", action="store_true", help="BC alone instead of BC+recovery")
+    p.add_argument("--workers", type=int, default=2)
+    a = p.parse_args()
+    runs = a.results / "runs"
+    extra = {} if a.bc_only else {"encoder": runs / "encoder", "density": runs / "density-pick-and-drop"}
+    cfg = EvalConfig(task="pick-and-drop", policy=runs / a.policy, condition=a.condition, episodes=a.episodes,
+                     seed=a.seed, workers=a.workers, **extra)
+    with mp.get_context("spawn").Pool(a.workers, initializer=rollout._worker_init, initargs=(cfg, None)) as pool:
+        eps = pool.map(_episode, range(a.episodes))
+    method = "bc" if a.bc_only else "bcr"
+    result = {"policy": a.policy, "method": method, "condition": a.condition, "seed": a.seed,
+              "summary": summarize(eps), "episodes": eps}
+    out = Path(f"benchmarks/results/failures-{a.policy}-{method}-{a.condition}-seed{a.seed}.json")
+    write_json(out, result)
+    print(out)
+    for k, v in result["summary"].items():
+        print(f"{k}: {v}")
+
+
+if __name__ == "__main__":
+    main()
