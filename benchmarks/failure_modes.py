@@ -7,8 +7,9 @@ Same episodes, seeds and protocol as `b2m eval` (``--seed 1`` is disjoint from t
 Outcomes, first match wins:
 - drop: the task is done;
 - grasped, no drop: it held the object but ran out of time (or dropped it outside the bin);
-- closed off the object: the first close came where the env cannot grasp, split by whether
-  rho_bar was below 0.5 (the state looked off the demonstrations) at that moment;
+- closed near / far from the object: the first close came where the env cannot grasp, within
+  5 cm of the object (a placement error) or farther (a spurious close; rho_bar at that
+  moment is kept, below 0.5 meaning the state looked off the demonstrations);
 - never closed, stalled: the tip moved under 2 cm in the last 20 steps, over 5 cm from the object;
 - never closed, moving: the rest (still on its way when time ran out).
 For stalled episodes it also reports rho_bar and the cosine between BC's and the recovery's
@@ -29,6 +30,7 @@ from b2m.evaluate import rollout
 from b2m.models.checkpoint import write_json
 
 LAST = 20  # steps at the end of an episode in which a stall is measured
+FAR = 0.05  # m: a close (or a stall) this far from the object is not a near miss
 
 
 def grasp_possible(rel: np.ndarray) -> bool:
@@ -58,16 +60,16 @@ def classify(rec: dict, steps: list[dict]) -> dict:
     elif rec["grasp_success"]:
         out["outcome"] = "grasped, no drop"
     elif closes and not grasp_possible(closes[0]["rel"]):
-        rb = closes[0]["rho_bar"]
-        out["outcome"] = "closed off the object" + ("" if rb is None else (", rho_bar < 0.5" if rb < 0.5 else ", rho_bar >= 0.5"))
-        out["close_xy_cm"] = float(np.hypot(*closes[0]["rel"][:2]) * 100)
+        d = float(np.linalg.norm(closes[0]["rel"]))
+        out["outcome"] = "closed near the object, off it" if d < FAR else "closed far from the object"
+        out["close_distance_cm"], out["close_rho_bar"] = d * 100, closes[0]["rho_bar"]
     elif closes:
         out["outcome"] = "closed on the object, no lift"
     else:
         tail = steps[-LAST:]
         moved = float(np.linalg.norm(tail[-1]["ee"] - tail[0]["ee"]))
         far = float(np.linalg.norm(tail[-1]["rel"]))
-        out["outcome"] = "never closed, stalled" if moved < 0.02 and far > 0.05 else "never closed, moving"
+        out["outcome"] = "never closed, stalled" if moved < 0.02 and far > FAR else "never closed, moving"
         out["last_moved_cm"], out["final_object_distance_cm"] = moved * 100, far * 100
         if tail[0]["rec"] is not None:
             out["rho_bar_last_mean"] = float(np.mean([s["rho_bar"] for s in tail]))
@@ -83,6 +85,15 @@ def summarize(eps: list[dict]) -> dict:
         counts[e["outcome"]] = counts.get(e["outcome"], 0) + 1
     stalled = [e for e in eps if e["outcome"] == "never closed, stalled" and "rho_bar_last_mean" in e]
     s = {"episodes": len(eps), "outcomes": dict(sorted(counts.items(), key=lambda kv: -kv[1]))}
+    near = [e["close_distance_cm"] for e in eps if e["outcome"] == "closed near the object, off it"]
+    far = [e for e in eps if e["outcome"] == "closed far from the object"]
+    if near:
+        s["closed_near_distance_cm_median"] = float(np.median(near))
+    if far:
+        s["closed_far_distance_cm_median"] = float(np.median([e["close_distance_cm"] for e in far]))
+        rbs = [e["close_rho_bar"] for e in far if e["close_rho_bar"] is not None]
+        if rbs:  # BC+recovery only
+            s["closed_far_at_rho_bar_below_half"] = sum(rb < 0.5 for rb in rbs)
     firsts = [e["first_close_step"] for e in eps if e["first_close_step"] is not None]
     if firsts:
         s["first_close_step_median"] = float(np.median(firsts))
