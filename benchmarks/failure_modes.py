@@ -26,16 +26,12 @@ from pathlib import Path
 import numpy as np
 
 from b2m.config import EvalConfig
+from b2m.envs.tabletop import object_in_hand
 from b2m.evaluate import rollout
 from b2m.models.checkpoint import write_json
 
 LAST = 20  # steps at the end of an episode in which a stall is measured
 FAR = 0.05  # m: a close (or a stall) this far from the object is not a near miss
-
-
-def grasp_possible(rel: np.ndarray) -> bool:
-    """The env's own grasp test (tabletop._object_in_hand) on tip minus object position."""
-    return bool(np.hypot(rel[0], rel[1]) < 0.016 and -0.045 < rel[2] < 0.012)
 
 
 def _episode(i: int) -> dict:
@@ -59,7 +55,7 @@ def classify(rec: dict, steps: list[dict]) -> dict:
         out["outcome"] = "drop"
     elif rec["grasp_success"]:
         out["outcome"] = "grasped, no drop"
-    elif closes and not grasp_possible(closes[0]["rel"]):
+    elif closes and not object_in_hand(-closes[0]["rel"]):
         d = float(np.linalg.norm(closes[0]["rel"]))
         out["outcome"] = "closed near the object, off it" if d < FAR else "closed far from the object"
         out["close_distance_cm"], out["close_rho_bar"] = d * 100, closes[0]["rho_bar"]

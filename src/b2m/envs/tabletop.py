@@ -32,6 +32,11 @@ _SUBSTEP_CHUNKS = 4  # the tip target is interpolated in this many chunks per st
 _MAX_TRACKING_ERROR = 0.01
 
 
+def object_in_hand(rel: np.ndarray) -> bool:
+    """Whether closing now would grasp: ``rel`` is object minus fingertip position (m)."""
+    return bool(np.hypot(rel[0], rel[1]) < 0.016 and -0.012 < rel[2] < 0.045)
+
+
 @dataclass(frozen=True)
 class TabletopConfig:
     """Knobs shared by every tabletop task (all are env kwargs)."""
@@ -250,8 +255,7 @@ class TabletopEnv(gym.Env):
         self.data.ctrl[3:5] = finger
 
     def _object_in_hand(self) -> bool:
-        rel = self.object_pos - self.ee_pos
-        return bool(np.hypot(rel[0], rel[1]) < 0.016 and -0.012 < rel[2] < 0.045)
+        return object_in_hand(self.object_pos - self.ee_pos)
 
     def _update_grasp(self) -> None:
         # Contact-only grasps of a cylinder are brittle at this timestep; a weld made at the
