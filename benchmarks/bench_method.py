@@ -11,6 +11,7 @@ import argparse
 import json
 from pathlib import Path
 
+import numpy as np
 import torch
 
 import b2m
@@ -18,6 +19,8 @@ from b2m.data import open_dataset
 from b2m.envs import make_env
 from b2m.evaluate.latency import act_latency
 from b2m.evaluate.offmanifold import ood_auroc, recovery_alone
+from b2m.models.checkpoint import write_json
+from b2m.recovery import RecoveryWrapper
 from b2m.train.diagnostics import diagnose_encoder
 
 
@@ -31,28 +34,37 @@ def main() -> None:
     p.add_argument("--density", type=Path, default=Path("runs/density-pick-and-drop"))
     p.add_argument("--probes", type=int, default=100)
     p.add_argument("--out", type=Path, default=None)
+    p.add_argument("--latency-only", action="store_true", help="only the act() latencies")
     a = p.parse_args()
     torch.set_num_threads(2)
     r: dict = {"task": a.task}
     # Written beside the benchmark's results, never into the run folder, whose diagnostics.json
     # (all datasets, from training) the reproduce report reads.
     diag_dir = (a.out.parent if a.out else Path("benchmarks/results")) / f"encoder-diagnostics-{a.task}"
-    r["encoder"] = diagnose_encoder(a.encoder, [a.explore, a.data], diag_dir)["datasets"]
     aug = b2m.load_policy(a.policy, encoder=a.encoder, density=a.density)
     r["calibration"] = {"eps": aug.gate.eps, "tau": aug.gate.tau, "eta": aug.recovery.eta}
-    with open_dataset(a.data) as ds:
-        r["ood"] = ood_auroc(aug, ds, n=2 * a.probes)
-        print("ood", r["ood"], flush=True)
-        r["recovery_alone"] = recovery_alone(aug, ds, n=a.probes)
-        print("recovery", r["recovery_alone"], flush=True)
+    if not a.latency_only:
+        r["encoder"] = diagnose_encoder(a.encoder, [a.explore, a.data], diag_dir)["datasets"]
+        accuracy(r, aug, a)
     bc = b2m.load_policy(a.policy)
     obs, _ = make_env(a.task).reset(seed=0)
-    r["latency"] = act_latency({"bc": bc, "bc_recovery": aug}, obs)
+    # What recovery adds to any policy: a base policy that costs nothing, wrapped.
+    free = RecoveryWrapper(lambda obs: np.zeros(4, np.float32), aug.core)
+    r["latency"] = act_latency({"bc": bc, "bc_recovery": aug, "recovery_on_a_free_policy": free}, obs)
     r["latency"]["ratio_median"] = r["latency"]["bc_recovery"]["median_ms"] / r["latency"]["bc"]["median_ms"]
-    out = a.out or Path(f"benchmarks/results/method-{a.task}.json")
+    out = a.out or Path(f"benchmarks/results/method-{a.task}" + ("-latency" if a.latency_only else "") + ".json")
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(r, indent=2))
+    write_json(out, r)
     print(json.dumps(r, indent=2))
+
+
+def accuracy(r: dict, aug, a: argparse.Namespace) -> None:
+    """OOD AUROC and recovery alone, on probes displaced off the held-out demonstrations."""
+    with open_dataset(a.data) as ds:
+        r["ood"] = ood_auroc(aug.core, ds, n=2 * a.probes)
+        print("ood", r["ood"], flush=True)
+        r["recovery_alone"] = recovery_alone(aug.core, ds, n=a.probes)
+        print("recovery", r["recovery_alone"], flush=True)
 
 
 if __name__ == "__main__":

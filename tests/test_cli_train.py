@@ -8,7 +8,7 @@ import pytest
 import b2m
 from b2m.cli import main
 from b2m.envs import make_env
-from b2m.recovery import AugmentedPolicy, BCAgent
+from b2m.recovery import AugmentedPolicy, BCAgent, Recovery, RecoveryWrapper
 
 
 @pytest.fixture(scope="module")
@@ -91,11 +91,95 @@ def test_resumed_run_equals_uninterrupted(tiny_demos, tmp_path, monkeypatch):
     assert a == b
 
 
+def test_recovery_on_any_base_policy_matches_the_augmented_bc(runs):
+    """A RecoveryWrapper around BC's own actions gives exactly AugmentedPolicy's actions."""
+    enc, bc, den = runs
+    aug = b2m.load_policy(bc, encoder=enc, density=den)
+    plain = b2m.load_policy(bc)
+    wrapped = RecoveryWrapper(lambda obs: plain.act(obs)[0], b2m.load_recovery(enc, den))
+    env = make_env("pick-and-drop")
+    obs, _ = env.reset(seed=3)
+    aug.reset(obs)
+    wrapped.reset(obs)
+    for _ in range(4):
+        a1, i1 = aug.act(obs)
+        a2, i2 = wrapped.act(obs)
+        np.testing.assert_array_equal(a1, a2)
+        assert i1["log_rho"] == i2["log_rho"] and i1["rho_bar"] == i2["rho_bar"]
+        obs, *_ = env.step(a1)
+
+
+class _Scripted:
+    """A user's controller: reset/act returning (action, info), gripper always closed."""
+
+    def __init__(self):
+        self.resets = 0
+
+    def reset(self, first_obs):
+        self.resets += 1
+
+    def act(self, obs):
+        return np.array([0.01, 0.0, 0.0, 1.0]), {"mine": True}
+
+
+def test_recovery_wrapper_keeps_the_base_gripper_and_blends_translation(runs):
+    enc, _, den = runs
+    rec = b2m.load_recovery(enc, den)
+    base = _Scripted()
+    agent = RecoveryWrapper(base, rec)
+    env = make_env("pick-and-drop")
+    obs, _ = env.reset(seed=0)
+    agent.reset(obs)
+    assert base.resets == 1
+    action, info = agent.act(obs)
+    assert action.dtype == np.float32 and action[3] == 1.0 and env.action_space.contains(action)
+    want = info["rho_bar"] * np.array([0.01, 0, 0]) + (1 - info["rho_bar"]) * info["recovery_action"]
+    np.testing.assert_allclose(action[:3], np.clip(want, -0.025, 0.025), rtol=1e-5, atol=1e-7)
+    with pytest.raises(ValueError, match="expected 4 finite numbers"):
+        rec.blend(obs, [0.0, 0.0, 1.0])
+    with pytest.raises(ValueError, match="expected 4 finite numbers"):
+        rec.blend(obs, [0.0, np.nan, 0.0, 1.0])
+    with pytest.raises(TypeError, match="neither callable"):
+        RecoveryWrapper(object(), rec)
+    with pytest.raises(RuntimeError, match="reset"):
+        Recovery(rec.encoder, rec.density, calibration=rec.calibration).assess(obs)
+
+
 def test_mismatched_runs_are_refused(runs, tiny_demos, capsys):
     enc, bc, den = runs
     with pytest.raises(ValueError, match="both encoder and density"):
         b2m.load_policy(bc, encoder=enc)
     with pytest.raises(ValueError, match="'density' run, but a 'policy' run"):
         b2m.load_policy(den)
+    with pytest.raises(ValueError, match="is a 'density' run, but an 'encoder' run"):
+        b2m.load_recovery(den, den)
     assert main(["train", "density", "--data", str(tiny_demos), "--encoder", str(bc), "--out", "/tmp/x"]) == 2
-    assert "'policy' run, but a 'encoder' run was expected" in capsys.readouterr().err
+    assert "'policy' run, but an 'encoder' run was expected" in capsys.readouterr().err
+
+
+def test_own_data_written_from_arrays_trains_and_recovers(runs, tiny_demos, tmp_path):
+    """The README's path for a user's robot: arrays -> DatasetWriter -> b2m train -> recovery on a callable."""
+    from b2m.data import DatasetWriter, open_dataset
+
+    enc = runs[0]
+    own = tmp_path / "my-robot.hdf5"
+    w = DatasetWriter(own, env_args={"task": "my-robot", "kind": "demos"})
+    with open_dataset(tiny_demos) as ds:
+        eps = [ds.episode(n) for n in ds.episodes]
+    for ep in eps:
+        w.add({"obs/image": ep.image, "obs/gripper": ep.gripper, "actions": ep.actions, "rewards": ep.rewards,
+               "dones": ep.dones, "states/ee_pos": ep.ee_pos, "states/object_pos": np.zeros_like(ep.ee_pos)},
+              attrs={"success": True})
+    w.finish(valid_fraction=0.2, seed=0)
+    den, bc = tmp_path / "den", tmp_path / "bc"
+    assert main(["train", "density", "--data", str(own), "--encoder", str(enc), "--out", str(den),
+                 "--steps", "10", "--eval-every", "10", "--batch-size", "16"]) == 0
+    assert main(["train", "policy", "--data", str(own), "--out", str(bc), "--steps", "10",
+                 "--eval-every", "10", "--batch-size", "16"]) == 0
+    assert json.loads((den / "config.json").read_text())["train"]["task"] == "my-robot"
+    agent = RecoveryWrapper(lambda obs: np.array([0.0, 0.0, 0.01, 0.0]), b2m.load_recovery(enc, den))
+    ep = eps[0]
+    agent.reset({"image": ep.image[0], "gripper": ep.gripper[0]})
+    for t in (0, len(ep) // 2, len(ep) - 1):
+        action, info = agent.act({"image": ep.image[t], "gripper": ep.gripper[t]})
+        assert action.shape == (4,) and np.isfinite(action).all() and 0.0 <= info["rho_bar"] <= 1.0

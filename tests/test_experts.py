@@ -3,10 +3,10 @@ import pytest
 
 from b2m.data.collect import record_episode
 from b2m.envs import make_env
-from b2m.experts import ExploreExpert, TeleopNoise, TeleopNoiseConfig, make_expert
+from b2m.experts import EXPERTS, ExploreExpert, TeleopNoise, TeleopNoiseConfig, make_expert
 
 
-@pytest.mark.parametrize("task", ["pick-and-drop", "push"])
+@pytest.mark.parametrize("task", sorted(EXPERTS))
 def test_demonstrators_succeed(task):
     env = make_env(task)
     wins = 0
@@ -50,3 +50,9 @@ def test_explore_moves_gripper_and_toggles():
     assert len(ep["actions"]) == 150
     assert np.allclose(ep["states/ee_pos"][0], env.reset(seed=0)[1]["ee_pos"])  # home pose
     assert len(np.unique(ep["actions"][:, 3])) == 2  # opens and closes
+
+
+def test_every_task_has_a_demonstrator():
+    from b2m.envs import TASKS
+
+    assert set(EXPERTS) == set(TASKS)

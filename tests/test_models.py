@@ -227,7 +227,7 @@ def test_bad_images_are_refused():
 
 def test_bad_run_folders(tmp_path):
     save_model(tmp_path / "enc", "encoder", Encoder(EncoderConfig()), {})
-    with pytest.raises(RunError, match="is a 'encoder' run, but a 'policy' run was expected"):
+    with pytest.raises(RunError, match="is an 'encoder' run, but a 'policy' run was expected"):
         load_model(tmp_path / "enc", "policy")
     (tmp_path / "enc" / "model.safetensors").unlink()
     with pytest.raises(RunError, match="model.safetensors is missing"):

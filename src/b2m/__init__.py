@@ -15,3 +15,13 @@ def load_policy(run_dir, encoder=None, density=None, **kwargs):
     from b2m.recovery import load_policy as _load
 
     return _load(run_dir, encoder=encoder, density=density, **kwargs)
+
+
+def load_recovery(encoder, density, **kwargs):
+    """Density-guided recovery from an encoder run and a density run, for any base policy.
+
+    See :class:`b2m.recovery.Recovery` and :class:`b2m.recovery.RecoveryWrapper`.
+    """
+    from b2m.recovery import load_recovery as _load
+
+    return _load(encoder, density, **kwargs)

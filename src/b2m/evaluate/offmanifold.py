@@ -14,7 +14,7 @@ import numpy as np
 
 from b2m.data import Dataset
 from b2m.envs import make_env, scene
-from b2m.recovery import AugmentedPolicy
+from b2m.recovery import Recovery
 
 
 @dataclass(frozen=True)
@@ -77,7 +77,7 @@ def auroc(pos: np.ndarray, neg: np.ndarray) -> float:
     return float((ranks[: len(pos)].sum() - len(pos) * (len(pos) + 1) / 2) / (len(pos) * len(neg)))
 
 
-def ood_auroc(policy: AugmentedPolicy, ds: Dataset, n: int = 200, seed: int = 0, off_path: float = 0.05) -> dict[str, Any]:
+def ood_auroc(recovery: Recovery, ds: Dataset, n: int = 200, seed: int = 0, off_path: float = 0.05) -> dict[str, Any]:
     """AUROC of log rho, demonstrated states against the same states displaced 5-15 cm.
 
     Also reported over the displaced states at least ``off_path`` from their episode's whole path.
@@ -89,8 +89,8 @@ def ood_auroc(policy: AugmentedPolicy, ds: Dataset, n: int = 200, seed: int = 0,
     for a, b in pairs:
         for key, st in (("in", a), ("out", b)):
             first, obs, _ = _place(env, st)
-            policy.reset(first)
-            scores[key].append(policy.act(obs)[1]["log_rho"])
+            recovery.reset(first)
+            scores[key].append(recovery.assess(obs)["log_rho"])
     env.close()
     # A state displaced off one demonstrated step can land on a later part of the same path,
     # where the density is rightly high; this subset is displaced off the whole path.
@@ -106,7 +106,7 @@ def manifold_points(ds: Dataset) -> np.ndarray:
     return np.concatenate([ds.episode(n).ee_pos for n in ds.episodes])
 
 
-def recovery_alone(policy: AugmentedPolicy, ds: Dataset, n: int = 100, steps: int = 30, radius: float = 0.02,
+def recovery_alone(recovery: Recovery, ds: Dataset, n: int = 100, steps: int = 30, radius: float = 0.02,
                    seed: int = 0) -> dict[str, Any]:
     """Follow pi_R alone for ``steps`` steps from displaced states; success = within ``radius`` of the manifold."""
     env = make_env(ds.task, **ds.env_kwargs)
@@ -115,10 +115,10 @@ def recovery_alone(policy: AugmentedPolicy, ds: Dataset, n: int = 100, steps: in
     d0, d1, flags = [], [], 0
     for _, st in sample_probe_states(ds, n, rng):
         first, obs, info = _place(env, st)
-        policy.reset(first)
+        recovery.reset(first)
         d0.append(np.linalg.norm(manifold - info["ee_pos"], axis=1).min())
         for _ in range(steps):
-            _, pinfo = policy.act(obs)
+            pinfo = recovery.assess(obs)
             flags += pinfo["zero_gradient"]
             a = np.r_[np.clip(pinfo["recovery_action"], -0.025, 0.025), float(st.closed)].astype(np.float32)
             obs, _, term, trunc, info = env.step(a)

@@ -189,7 +189,7 @@ class Pipeline:
             shutil.copy(lm, self.out / "plots" / "latent_map.png")
             figs["latent_map"] = "plots/latent_map.png"
         r = self.out / "runs"
-        pol = b2m.load_policy(r / "bc-pick-and-drop", encoder=r / "encoder", density=r / "density-pick-and-drop")
+        rec = b2m.load_recovery(r / "encoder", r / "density-pick-and-drop")
         with open_dataset(self.out / "data" / "pick-and-drop.hdf5") as ds:
             ep = ds.episode(ds.valid[0] if ds.valid else ds.episodes[0])
             allz = [ds.episode(n) for n in ds.episodes]
@@ -198,7 +198,7 @@ class Pipeline:
         for g in (0, 1):
             zs = np.concatenate([e.ee_pos[e.gripper[:, 0] == g, 2] - e.ee_pos[0, 2] for e in allz])
             heights[g] = float(np.median(zs)) if len(zs) else 0.0
-        figs["density_slice"] = str(plots.density_slice(pol, first, heights, self.out / "plots" / "density_slice.png")
+        figs["density_slice"] = str(plots.density_slice(rec, first, heights, self.out / "plots" / "density_slice.png")
                                     .relative_to(self.out))
         rows = []
         for (task, row, method), s in results.items():
@@ -208,8 +208,8 @@ class Pipeline:
                 rows.append({"label": f"{task[:4]} {row} {metric} {method}", **v})
         figs["success_bars"] = str(plots.success_bars(rows, self.out / "plots" / "success.png").relative_to(self.out))
         for row in ("perturbed", "shifted-perturbed"):
-            bc_eps = self._recorded("pick-and-drop", row, "BC", pol)
-            bcr_eps = self._recorded("pick-and-drop", row, "BC+R", pol)
+            bc_eps = self._recorded("pick-and-drop", row, "BC", rec)
+            bcr_eps = self._recorded("pick-and-drop", row, "BC+R", rec)
             if bc_eps and bcr_eps:
                 figs[f"traces_{row}"] = str(plots.traces(bc_eps, bcr_eps, self.out / "plots" / f"traces-{row}.png")
                                             .relative_to(self.out))
@@ -218,7 +218,7 @@ class Pipeline:
                     figs[f"video_{row}_{j}"] = str(v.relative_to(self.out))
         return figs
 
-    def _recorded(self, task: str, row: str, method: str, pol) -> list[dict]:
+    def _recorded(self, task: str, row: str, method: str, rec) -> list[dict]:
         """Recorded episodes of a cell, re-run from their seeds if the cell came from cache."""
         eps = self.recorded.get((task, row, method))
         if eps is None:
@@ -233,8 +233,8 @@ class Pipeline:
                 eps = run_episodes(ec, manifold_points(ds))
         if method == "BC":  # BC has no gate; score its frames with the same encoder and density
             for ep in eps:
-                pol.reset({"image": ep["frames"][0], "gripper": np.zeros(1, np.float32)})
-                ep["trace"]["rho_bar"] = [pol.act({"image": f, "gripper": np.zeros(1, np.float32)})[1]["rho_bar"]
+                rec.reset({"image": ep["frames"][0], "gripper": np.zeros(1, np.float32)})
+                ep["trace"]["rho_bar"] = [rec.assess({"image": f, "gripper": np.zeros(1, np.float32)})["rho_bar"]
                                           for f in ep["frames"]]
         return eps
 

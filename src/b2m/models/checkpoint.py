@@ -59,7 +59,7 @@ def read_run_config(run_dir: str | os.PathLike, kind: str | None = None) -> dict
     except json.JSONDecodeError as e:
         raise RunError(f"{cfg_path}: not valid JSON ({e}); {fix} again") from e
     if kind is not None and cfg.get("kind") != kind:
-        raise RunError(f"{run_dir}: is a {cfg.get('kind')!r} run, but a {kind!r} run was expected; "
+        raise RunError(f"{run_dir}: is {_a(cfg.get('kind'))} run, but {_a(kind)} run was expected; "
                        f"pass the folder written by `{hint[kind]}`")
     if not (run_dir / "model.safetensors").exists():
         raise RunError(f"{run_dir}: model.safetensors is missing (training never finished an evaluation); {fix}")
@@ -87,3 +87,8 @@ def load_model(run_dir: str | os.PathLike, kind: str) -> tuple[torch.nn.Module, 
         raise RunError(f"{run_dir / 'model.safetensors'}: cannot be loaded into a {kind} model ({e}); retrain the run") from e
     model.eval()
     return model, cfg
+
+
+def _a(kind: object) -> str:
+    """The kind with its article: "an 'encoder'", "a 'policy'"."""
+    return f"{'an' if str(kind)[:1] in 'aeiou' else 'a'} {kind!r}"

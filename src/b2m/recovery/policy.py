@@ -142,6 +142,79 @@ class BCAgent:
         return np.clip(a, ACTION_LOW, ACTION_HIGH).astype(np.float32), {"bc_action": a}
 
 
+class Recovery:
+    """Density-guided recovery for any base policy: ``blend(obs, base_action)``.
+
+    Holds the encoder E, the conditional density rho(z | o_0, g), pi_R and the gate.
+    ``reset(first_obs)`` caches the mixture of o_0 for both gripper states; ``blend``
+    replaces the translation of ``base_action`` with
+    ``rho_bar * base[:3] + (1 - rho_bar) * pi_R(E(s))`` and keeps its gripper bit.
+    The base action is whatever produced ``[dx, dy, dz, gripper]`` (a b2m BC run, your
+    own network, a scripted controller): see :class:`RecoveryWrapper`.
+    """
+
+    def __init__(self, encoder: Encoder, density: DensityNet, recovery: RecoveryConfig = RecoveryConfig(),
+                 gate: GateConfig = GateConfig(), calibration: dict[str, float] | None = None,
+                 action_low: np.ndarray = ACTION_LOW, action_high: np.ndarray = ACTION_HIGH) -> None:
+        if encoder.cfg.image_size != density.cfg.image_size:
+            raise ValueError(f"the encoder expects {encoder.cfg.image_size} px images and the density "
+                             f"{density.cfg.image_size} px; train them on data of one image size")
+        self.encoder, self.density = encoder.eval(), density.eval()
+        self.calibration = dict(calibration or {})
+        self.recovery = RecoveryPolicy(recovery, calibration)
+        self.gate = Gate(gate, calibration)
+        self.action_low = np.asarray(action_low, np.float32).reshape(4)
+        self.action_high = np.asarray(action_high, np.float32).reshape(4)
+        self._cache: dict[int, tuple[torch.Tensor, ...]] | None = None
+
+    @property
+    def image_size(self) -> int:
+        return self.encoder.cfg.image_size
+
+    @torch.no_grad()
+    def reset(self, first_obs: dict[str, Any]) -> None:
+        """Cache the mixture for o_0 = ``first_obs['image']``, for both gripper states."""
+        _check_obs(first_obs)
+        o0 = as_image_batch(first_obs["image"], self.image_size)
+        fmap = self.density.features(o0)
+        self._cache = {g: self.density.mixture_params(fmap, torch.tensor([float(g)])) for g in (0, 1)}
+
+    def mixture(self, gripper: int, batch: int = 1):
+        """rho(. | o_0, g) of the last reset, as a MixtureSameFamily over ``batch`` latents."""
+        if self._cache is None:
+            raise RuntimeError("call reset(first_obs) at the start of every episode before act()")
+        return make_mixture(*[t.expand(batch, *t.shape[1:]) for t in self._cache[int(gripper)]])
+
+    def assess(self, obs: dict[str, Any], x: torch.Tensor | None = None) -> dict[str, Any]:
+        """z = E(s), log rho, rho_bar and pi_R at ``obs``; ``x`` is its image batch if already made."""
+        mix = self.mixture(_gripper_bit(obs))  # checks reset() first
+        _check_obs(obs)
+        x = as_image_batch(obs["image"], self.image_size) if x is None else x
+        with torch.no_grad():
+            z = self.encoder(x)[0]
+        rec, log_rho, degenerate = self.recovery(self.density, mix, z)
+        return {"log_rho": log_rho, "rho_bar": self.gate(log_rho), "z": z.numpy().copy(), "recovery_action": rec,
+                "zero_gradient": degenerate}
+
+    def blend(self, obs: dict[str, Any], base_action, x: torch.Tensor | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """The recovery-augmented action for ``obs`` and the base policy's ``base_action`` (4,)."""
+        base = np.asarray(base_action, np.float32)  # the env's dtype; the blend itself is in float64
+        if base.shape not in ((4,), (1, 4)) or not np.isfinite(base).all():
+            raise ValueError(f"base action is {np.shape(base_action)} {base.dtype} with values {base.tolist()}; "
+                             "expected 4 finite numbers [dx, dy, dz, gripper]")
+        base = base.reshape(4)
+        info = self.assess(obs, x)
+        rho_bar = info["rho_bar"]
+        a = base.astype(np.float64)
+        a[:3] = rho_bar * base[:3] + (1.0 - rho_bar) * info["recovery_action"]
+        a = np.nan_to_num(a, nan=0.0)
+        return np.clip(a, self.action_low, self.action_high).astype(np.float32), {**info, "bc_action": base}
+
+
+def _gripper_bit(obs: dict[str, Any]) -> int:
+    return int(float(np.asarray(obs["gripper"]).reshape(-1)[0]) >= 0.5) if isinstance(obs, dict) and "gripper" in obs else 0
+
+
 class AugmentedPolicy(BCAgent):
     """BC blended with density-guided recovery: a = rho_bar * pi_BC + (1 - rho_bar) * pi_R."""
 
@@ -153,37 +226,58 @@ class AugmentedPolicy(BCAgent):
         if len(sizes) != 1:
             raise ValueError(f"the policy, encoder and density expect different image sizes {sorted(sizes)}; "
                              "train them on data of one image size")
-        self.encoder, self.density = encoder.eval(), density.eval()
-        self.recovery = RecoveryPolicy(recovery, calibration)
-        self.gate = Gate(gate, calibration)
-        self._cache: dict[int, tuple[torch.Tensor, ...]] | None = None
+        self.core = Recovery(encoder, density, recovery, gate, calibration)
 
-    @torch.no_grad()
+    # the pieces, for plots and benchmarks
+    encoder = property(lambda self: self.core.encoder)
+    density = property(lambda self: self.core.density)
+    recovery = property(lambda self: self.core.recovery)
+    gate = property(lambda self: self.core.gate)
+
     def reset(self, first_obs: dict[str, Any]) -> None:
         """Cache the mixture for o_0 = ``first_obs['image']``, for both gripper states."""
-        _check_obs(first_obs)
-        o0 = as_image_batch(first_obs["image"], self.density.cfg.image_size)
-        fmap = self.density.features(o0)
-        self._cache = {g: self.density.mixture_params(fmap, torch.tensor([float(g)])) for g in (0, 1)}
+        self.core.reset(first_obs)
 
     def act(self, obs: dict[str, Any]) -> tuple[np.ndarray, dict[str, Any]]:
-        if self._cache is None:
-            raise RuntimeError("call reset(first_obs) at the start of every episode before act()")
+        self.core.mixture(0)  # raises before any work if reset() was not called
         _check_obs(obs)
-        x = as_image_batch(obs["image"], self.bc.cfg.image_size)
-        bc_a = self.bc_action(x, obs["gripper"])
-        with torch.no_grad():
-            z = self.encoder(x)[0]
-        g = int(float(np.asarray(obs["gripper"]).reshape(-1)[0]) >= 0.5)
-        mix = make_mixture(*self._cache[g])
-        rec, log_rho, degenerate = self.recovery(self.density, mix, z)
-        rho_bar = self.gate(log_rho)
-        a = bc_a.astype(np.float64).copy()
-        a[:3] = rho_bar * bc_a[:3] + (1.0 - rho_bar) * rec
-        a = np.nan_to_num(a, nan=0.0)
-        action = np.clip(a, ACTION_LOW, ACTION_HIGH).astype(np.float32)
-        return action, {"log_rho": log_rho, "rho_bar": rho_bar, "z": z.numpy().copy(), "recovery_action": rec,
-                        "bc_action": bc_a, "zero_gradient": degenerate}
+        x = as_image_batch(obs["image"], self.bc.cfg.image_size)  # one image batch for BC and E
+        return self.core.blend(obs, self.bc_action(x, obs["gripper"]), x)
+
+
+class RecoveryWrapper:
+    """Any policy plus density-guided recovery, behind the ``reset``/``act`` interface of b2m's agents.
+
+    ``base`` is a callable ``obs -> [dx, dy, dz, gripper]`` or an object with ``act(obs)``
+    (returning an action, or ``(action, info)``) and optionally ``reset(first_obs)``. Its
+    translation is blended with pi_R by the gate; its gripper bit is kept.
+    """
+
+    def __init__(self, base: Any, recovery: Recovery) -> None:
+        if not (callable(base) or callable(getattr(base, "act", None))):
+            raise TypeError(f"base policy {base!r} is neither callable nor has an act(obs) method")
+        self.base, self.core = base, recovery
+
+    def reset(self, first_obs: dict[str, Any]) -> None:
+        if callable(getattr(self.base, "reset", None)):
+            self.base.reset(first_obs)
+        self.core.reset(first_obs)
+
+    def act(self, obs: dict[str, Any]) -> tuple[np.ndarray, dict[str, Any]]:
+        out = self.base.act(obs) if callable(getattr(self.base, "act", None)) else self.base(obs)
+        return self.core.blend(obs, out[0] if isinstance(out, tuple) else out)
+
+
+def load_recovery(encoder: str | Path, density: str | Path, recovery: RecoveryConfig = RecoveryConfig(),
+                  gate: GateConfig = GateConfig()) -> Recovery:
+    """The :class:`Recovery` of an encoder run and a density run trained on its latents."""
+    enc, _ = load_model(encoder, "encoder")
+    dens, dcfg = load_model(density, "density")
+    want = dcfg.get("encoder_digest")
+    if want and want != file_digest(Path(encoder) / "model.safetensors"):
+        raise RunError(f"{density} was trained on the latents of another encoder than {encoder} "
+                       f"(it names {dcfg.get('encoder_run')}); pass that encoder, or retrain the density")
+    return Recovery(enc, dens, recovery, gate, dcfg.get("calibration"))  # type: ignore[arg-type]
 
 
 def file_digest(path: Path) -> str:
@@ -209,11 +303,6 @@ def load_policy(run_dir: str | Path, encoder: str | Path | None = None, density:
         raise ValueError("pass both encoder and density run folders for BC+recovery, or neither for plain BC")
     if encoder is None:
         return BCAgent(bc, gripper_threshold, release_threshold)  # type: ignore[arg-type]
-    enc, _ = load_model(encoder, "encoder")
-    dens, dcfg = load_model(density, "density")
-    want = dcfg.get("encoder_digest")
-    if want and want != file_digest(Path(encoder) / "model.safetensors"):
-        raise RunError(f"{density} was trained on the latents of another encoder than {encoder} "
-                       f"(it names {dcfg.get('encoder_run')}); pass that encoder, or retrain the density")
-    return AugmentedPolicy(bc, enc, dens, recovery, gate, dcfg.get("calibration"),  # type: ignore[arg-type]
+    core = load_recovery(encoder, density, recovery, gate)
+    return AugmentedPolicy(bc, core.encoder, core.density, recovery, gate, core.calibration,  # type: ignore[arg-type]
                            gripper_threshold, release_threshold)

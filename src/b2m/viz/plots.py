@@ -14,7 +14,6 @@ import numpy as np
 import torch
 
 from b2m.envs import scene
-from b2m.models.density import make_mixture
 from b2m.viz.media import write_gif
 
 
@@ -27,9 +26,9 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def density_slice(policy, first_obs: dict[str, Any], heights: dict[int, float], path: Path, n: int = 41) -> Path:
+def density_slice(recovery, first_obs: dict[str, Any], heights: dict[int, float], path: Path, n: int = 41) -> Path:
     """log rho over the table plane (latent x-y) at a height per gripper state, with pi_R's directions."""
-    policy.reset(first_obs)
+    recovery.reset(first_obs)
     home = scene.HOME_POS
     xs = np.linspace(scene.WORKSPACE_LOW[0], scene.WORKSPACE_HIGH[0], n) - home[0]
     ys = np.linspace(scene.WORKSPACE_LOW[1], scene.WORKSPACE_HIGH[1], n) - home[1]
@@ -38,8 +37,7 @@ def density_slice(policy, first_obs: dict[str, Any], heights: dict[int, float], 
     for ax, g in zip(axes, (0, 1)):
         z = torch.tensor(np.stack([X.ravel(), Y.ravel(), np.full(X.size, heights[g])], 1), dtype=torch.float32,
                          requires_grad=True)
-        mix = make_mixture(*[t.expand(z.shape[0], *t.shape[1:]) for t in policy._cache[g]])
-        lp = policy.density.log_prob(mix, z)
+        lp = recovery.density.log_prob(recovery.mixture(g, batch=z.shape[0]), z)
         (grad,) = torch.autograd.grad(lp.sum(), z)
         L = lp.detach().numpy().reshape(X.shape)
         G = grad.numpy()[:, :2].reshape(*X.shape, 2)
