@@ -183,3 +183,41 @@ def test_own_data_written_from_arrays_trains_and_recovers(runs, tiny_demos, tmp_
     for t in (0, len(ep) // 2, len(ep) - 1):
         action, info = agent.act({"image": ep.image[t], "gripper": ep.gripper[t]})
         assert action.shape == (4,) and np.isfinite(action).all() and 0.0 <= info["rho_bar"] <= 1.0
+
+
+def test_score_matches_online_assessment(runs, tiny_demos, tmp_path):
+    """`b2m score` (batched, offline) gives each step the log rho that Recovery.assess gives it online."""
+    from b2m.data import open_dataset
+
+    enc, _, den = runs
+    out = tmp_path / "score"
+    assert main(["score", "--data", str(tiny_demos), "--encoder", str(enc), "--density", str(den),
+                 "--out", str(out), "--plot-episodes", "2"]) == 0
+    scores = json.loads((out / "scores.json").read_text())
+    assert (out / "log_rho.png").stat().st_size > 0
+    rec = b2m.load_recovery(enc, den)
+    with open_dataset(tiny_demos) as ds:
+        assert scores["episodes"] == len(ds.episodes) and scores["steps"] == ds.num_steps
+        ep, row = ds.episode(ds.episodes[1]), scores["per_episode"][1]
+    assert row["name"] == ep.name and len(row["log_rho"]) == len(row["rho_bar"]) == len(ep)
+    rec.reset({"image": ep.image[0], "gripper": ep.gripper[0]})
+    for t in (0, len(ep) // 2, len(ep) - 1):
+        online = rec.assess({"image": ep.image[t], "gripper": ep.gripper[t]})
+        assert abs(online["log_rho"] - row["log_rho"][t]) < 1e-3
+        assert abs(online["rho_bar"] - row["rho_bar"][t]) < 1e-3
+    assert 0.0 <= scores["ood_step_fraction"] <= 1.0
+
+
+def test_score_refuses_data_of_another_image_size(runs, tmp_path, capsys):
+    from b2m.data import DatasetWriter
+
+    enc, _, den = runs
+    w = DatasetWriter(tmp_path / "big.hdf5", env_args={"task": "my-robot", "kind": "demos"})
+    T = 3
+    w.add({"obs/image": np.zeros((T, 96, 96, 3), np.uint8), "obs/gripper": np.zeros((T, 1)), "actions": np.zeros((T, 4)),
+           "rewards": np.zeros(T), "dones": np.zeros(T), "states/ee_pos": np.zeros((T, 3)),
+           "states/object_pos": np.zeros((T, 3))}, attrs={})
+    w.finish(valid_fraction=0.0, seed=0)
+    assert main(["score", "--data", str(tmp_path / "big.hdf5"), "--encoder", str(enc), "--density", str(den),
+                 "--out", str(tmp_path / "s")]) == 2
+    assert "96 px images" in capsys.readouterr().err

@@ -75,6 +75,7 @@ def _register_optional() -> None:
         ("train", "density"): ("TrainDensityConfig", "b2m.train.density", "run"),
         ("diagnose", "encoder"): ("DiagnoseEncoderConfig", "b2m.train.diagnostics", "run_diagnose"),
         ("eval",): ("EvalConfig", "b2m.evaluate.cli", "run"),
+        ("score",): ("ScoreConfig", "b2m.evaluate.score", "run"),
         ("reproduce",): ("ReproduceConfig", "b2m.evaluate.reproduce", "run"),
     }
     for words, (cfg_name, module, fn) in extra.items():

@@ -299,6 +299,32 @@ class DiagnoseEncoderConfig:
 
 
 @dataclass(frozen=True)
+class ScoreConfig:
+    """Score every step of a dataset with log rho and rho_bar: an OOD monitor for logged episodes."""
+
+    data: Path = Path("data/pick-and-drop.hdf5")
+    """A b2m HDF5 file: demonstrations, or your own logged rollouts in the same layout."""
+    encoder: Path = Path("runs/encoder")
+    """Run folder of the encoder."""
+    density: Path = Path("runs/density-pick-and-drop")
+    """Run folder of a density trained on that encoder's latents."""
+    out: Path = Path("results/score")
+    """Folder for scores.json (per episode and per step) and log_rho.png."""
+    eps: float | None = None
+    """Gate offset; default: calibrated on the density's held-out demonstrations."""
+    tau: float | None = None
+    """Gate temperature; default 0.5."""
+    plot_episodes: int = 8
+    """Episodes drawn in log_rho.png."""
+
+    def __post_init__(self) -> None:
+        if self.tau is not None and not self.tau > 0:
+            raise ValueError(f"--tau must be > 0, got {self.tau}")
+        if self.plot_episodes < 0:
+            raise ValueError(f"--plot-episodes must be >= 0, got {self.plot_episodes}")
+
+
+@dataclass(frozen=True)
 class PerturbationConfig:
     """The authors' perturbation: a horizontal push with the gripper open, then a pause."""
 

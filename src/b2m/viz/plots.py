@@ -81,6 +81,28 @@ def traces(bc_eps: list[dict], bcr_eps: list[dict], path: Path) -> Path:
     return _save(fig, path)
 
 
+def log_rho_over_time(episodes: list[dict[str, Any]], eps: float, all_log_rho: np.ndarray, path: Path) -> Path:
+    """``b2m score``'s figure: log rho over each episode's steps, and its histogram over all steps, with eps."""
+    fig, (ax, hx) = plt.subplots(1, 2, figsize=(11, 3.8), gridspec_kw={"width_ratios": [2.2, 1]})
+    for ep in episodes:
+        ok = ep.get("success")
+        ax.plot(ep["log_rho"], lw=1.2, alpha=0.8, label=f"{ep['name']}" + ("" if ok is None else f" ({'ok' if ok else 'fail'})"))
+    for a in (ax, hx):
+        (a.axhline if a is ax else a.axvline)(eps, color="k", ls="--", lw=1)
+    ax.set_xlabel("step")
+    ax.set_ylabel("log rho(E(s) | o_0, g)")
+    ax.set_title("per episode; dashed: gate offset eps (rho_bar = 0.5)", fontsize=10)
+    if len(episodes) <= 10:
+        ax.legend(fontsize=7, ncol=2)
+    lo = np.percentile(all_log_rho, 0.5)
+    hx.hist(np.clip(all_log_rho, lo, None), bins=60, color="tab:blue")
+    hx.set_xlabel("log rho, all steps")
+    hx.set_ylabel("steps")
+    ax.set_ylim(bottom=min(lo, eps - 1))
+    fig.tight_layout()
+    return _save(fig, path)
+
+
 def success_bars(rows: list[dict[str, Any]], path: Path) -> Path:
     """rows: {label, rate, ci95: [lo, hi]}."""
     fig, ax = plt.subplots(figsize=(max(6, 0.55 * len(rows)), 4))
