@@ -430,7 +430,8 @@ class ReproduceConfig:
     out: Path = Path("results")
     """Results folder (data, runs, evals, plots, videos, results.md/json, run.log)."""
     preset: str = "paper"
-    """'paper' (the paper's data sizes, 100 trials per cell), 'quick' (~5 min) or 'smoke' (tiny, for CI)."""
+    """'paper' (the paper's data sizes, 100 trials per cell), 'paper-resnet18' (the same with the paper's ResNet18
+    BC, 1250 steps: about twice as long), 'quick' (~5 min) or 'smoke' (tiny, for CI)."""
     seed: int = 0
     """Seed of data collection, training and evaluation."""
     force: bool = False
@@ -439,7 +440,8 @@ class ReproduceConfig:
     """Evaluation worker processes."""
 
     def __post_init__(self) -> None:
-        if self.preset not in ("paper", "quick", "smoke"):
-            raise ValueError(f"--preset must be 'paper', 'quick' or 'smoke', got {self.preset!r}")
+        presets = ("paper", "paper-resnet18", "quick", "smoke")
+        if self.preset not in presets:
+            raise ValueError(f"--preset must be one of {', '.join(presets)}; got {self.preset!r}")
         if self.workers < 1:
             raise ValueError(f"--workers must be >= 1, got {self.workers}")

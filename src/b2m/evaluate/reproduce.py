@@ -43,10 +43,13 @@ class Preset:
     batch_size: int = 64
     eval_every: int = 250
     videos: int = 2
+    policy_backbone: str = "cnn"
 
 
 PRESETS = {
     "paper": Preset(6, 800, 120, 60, 3000, 2500, 4000, 100),
+    # The paper's BC backbone. 1250 steps of ResNet18 take ~11 min per BC here (the CNN's 2500: ~2.5 min).
+    "paper-resnet18": Preset(6, 800, 120, 60, 3000, 1250, 4000, 100, policy_backbone="resnet18"),
     "quick": Preset(6, 300, 40, 20, 400, 400, 400, 20, eval_every=100),  # 4.4 min measured on 2 cores
     "smoke": Preset(2, 30, 3, 2, 6, 6, 6, 2, batch_size=8, eval_every=6, videos=1),
 }
@@ -116,7 +119,7 @@ class Pipeline:
             for k in shifts:
                 name = f"bc-{task}" + ("-shift1" if k else "")
                 pc = C.TrainPolicyConfig(data=d / f"{task}.hdf5", out=r / name, steps=p.policy_steps, shift_actions=k,
-                                         **common)
+                                         backbone=p.policy_backbone, **common)
                 self.stage(f"train {name}", pc.out / "model.safetensors", pc, lambda pc=pc: policy.run(pc),
                            (f"collect {task}",))
             dc = C.TrainDensityConfig(data=d / f"{task}.hdf5", encoder=r / "encoder", out=r / f"density-{task}",
