@@ -179,16 +179,20 @@ class Recovery:
         fmap = self.density.features(o0)
         self._cache = {g: self.density.mixture_params(fmap, torch.tensor([float(g)])) for g in (0, 1)}
 
-    def mixture(self, gripper: int, batch: int = 1):
-        """rho(. | o_0, g) of the last reset, as a MixtureSameFamily over ``batch`` latents."""
+    def require_reset(self) -> None:
         if self._cache is None:
             raise RuntimeError("call reset(first_obs) at the start of every episode before act()")
+
+    def mixture(self, gripper: int, batch: int = 1):
+        """rho(. | o_0, g) of the last reset, as a MixtureSameFamily over ``batch`` latents."""
+        self.require_reset()
         return make_mixture(*[t.expand(batch, *t.shape[1:]) for t in self._cache[int(gripper)]])
 
     def assess(self, obs: dict[str, Any], x: torch.Tensor | None = None) -> dict[str, Any]:
         """z = E(s), log rho, rho_bar and pi_R at ``obs``; ``x`` is its image batch if already made."""
-        mix = self.mixture(_gripper_bit(obs))  # checks reset() first
+        self.require_reset()
         _check_obs(obs)
+        mix = self.mixture(int(float(np.asarray(obs["gripper"]).reshape(-1)[0]) >= 0.5))
         x = as_image_batch(obs["image"], self.image_size) if x is None else x
         with torch.no_grad():
             z = self.encoder(x)[0]
@@ -209,10 +213,6 @@ class Recovery:
         a[:3] = rho_bar * base[:3] + (1.0 - rho_bar) * info["recovery_action"]
         a = np.nan_to_num(a, nan=0.0)
         return np.clip(a, self.action_low, self.action_high).astype(np.float32), {**info, "bc_action": base}
-
-
-def _gripper_bit(obs: dict[str, Any]) -> int:
-    return int(float(np.asarray(obs["gripper"]).reshape(-1)[0]) >= 0.5) if isinstance(obs, dict) and "gripper" in obs else 0
 
 
 class AugmentedPolicy(BCAgent):
@@ -239,7 +239,7 @@ class AugmentedPolicy(BCAgent):
         self.core.reset(first_obs)
 
     def act(self, obs: dict[str, Any]) -> tuple[np.ndarray, dict[str, Any]]:
-        self.core.mixture(0)  # raises before any work if reset() was not called
+        self.core.require_reset()  # before any work
         _check_obs(obs)
         x = as_image_batch(obs["image"], self.bc.cfg.image_size)  # one image batch for BC and E
         return self.core.blend(obs, self.bc_action(x, obs["gripper"]), x)
