@@ -2,6 +2,7 @@
 
     python benchmarks/failure_modes.py --results results --condition perturbed --seed 1
     python benchmarks/failure_modes.py --results results --condition perturbed --seed 1 --bc-only
+    python benchmarks/failure_modes.py --results results --condition perturbed --seed 0 --magnitude 0.15
 
 Same episodes, seeds and protocol as `b2m eval` (``--seed 1`` is disjoint from the tables' seed 0).
 Outcomes, first match wins:
@@ -25,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from b2m.config import EvalConfig
+from b2m.config import EvalConfig, PerturbationConfig
 from b2m.envs.tabletop import object_in_hand
 from b2m.evaluate import rollout
 from b2m.models.checkpoint import write_json
@@ -108,17 +109,21 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=1, help="evaluation seed (the tables use 0)")
     p.add_argument("--bc-only", action="store_true", help="BC alone instead of BC+recovery")
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--magnitude", type=float, default=None,
+                   help="push magnitude in m (default: the protocol's); the output name gets -m<cm>cm")
     a = p.parse_args()
     runs = a.results / "runs"
     extra = {} if a.bc_only else {"encoder": runs / "encoder", "density": runs / "density-pick-and-drop"}
     cfg = EvalConfig(task="pick-and-drop", policy=runs / a.policy, condition=a.condition, episodes=a.episodes,
-                     seed=a.seed, workers=a.workers, **extra)
+                     seed=a.seed, workers=a.workers, **extra,
+                     **({} if a.magnitude is None else {"perturbation": PerturbationConfig(magnitude=a.magnitude)}))
     with mp.get_context("spawn").Pool(a.workers, initializer=rollout._worker_init, initargs=(cfg, None)) as pool:
         eps = pool.map(_episode, range(a.episodes))
     method = "bc" if a.bc_only else "bcr"
     result = {"policy": a.policy, "method": method, "condition": a.condition, "seed": a.seed,
-              "summary": summarize(eps), "episodes": eps}
-    out = Path(f"benchmarks/results/failures-{a.policy}-{method}-{a.condition}-seed{a.seed}.json")
+              "magnitude_m": cfg.perturbation.magnitude, "summary": summarize(eps), "episodes": eps}
+    tag = "" if a.magnitude is None else f"-m{round(a.magnitude * 100)}cm"
+    out = Path(f"benchmarks/results/failures-{a.policy}-{method}-{a.condition}-seed{a.seed}{tag}.json")
     write_json(out, result)
     print(out)
     for k, v in result["summary"].items():

@@ -69,6 +69,29 @@ def test_resume_continues_to_more_steps(runs, tiny_demos, tmp_path):
     assert [v["step"] for v in m["valid"]] == [5, 10]
 
 
+@pytest.mark.parametrize("precision", ["bf16", "fp32"])
+def test_training_precision_is_applied_and_recorded(tiny_demos, tmp_path, precision):
+    out = tmp_path / precision
+    assert main(["train", "policy", "--data", str(tiny_demos), "--out", str(out), "--steps", "4", "--eval-every", "2",
+                 "--batch-size", "8", "--precision", precision]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["precision"] == precision and np.isfinite(m["best_valid"])
+
+
+def test_auto_precision_follows_the_cpu(monkeypatch, tmp_path):
+    from b2m.train import common
+
+    for flags, want in (("flags : fpu avx512f amx_bf16 amx_tile", "bf16"), ("flags : fpu avx2", "fp32")):
+        cpuinfo = tmp_path / f"cpuinfo-{want}"
+        cpuinfo.write_text(flags + "\n")
+        monkeypatch.setattr(common, "CPUINFO", cpuinfo)
+        assert common.resolve_precision("auto") == want
+    assert common.resolve_precision("fp32") == "fp32"
+    with pytest.raises(ValueError, match="--precision must be one of auto, bf16, fp32"):
+        from b2m.config import TrainPolicyConfig
+        TrainPolicyConfig(precision="fp16")
+
+
 def test_resumed_run_equals_uninterrupted(tiny_demos, tmp_path, monkeypatch):
     import b2m.train.policy as tp
 

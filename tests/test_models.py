@@ -34,6 +34,20 @@ def test_output_shapes():
         assert Encoder(EncoderConfig(image_size=size))(xs).shape == (1, 3)
 
 
+def test_heads_stay_fp32_under_bf16_autocast():
+    """bf16 training runs the convolutions in bf16, but z, the mixture and the actions come out in fp32."""
+    x = as_image_batch(_images(), 64)
+    enc, bc, net = Encoder(EncoderConfig()), BCPolicy(PolicyConfig()), DensityNet(DensityConfig())
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        assert enc.trunk(x).dtype == torch.bfloat16  # autocast is really on
+        z = enc(x)
+        raw = bc(x, torch.zeros(2, 1))
+        mix, _ = net(x, torch.tensor([0.0, 1.0]))
+    assert z.dtype == raw.dtype == mix.component_distribution.mean.dtype == torch.float32
+    with torch.no_grad():
+        assert torch.allclose(z, enc(x), atol=0.05 * float(z.abs().max()) + 1e-4)
+
+
 def test_one_component_mdn_equals_normal():
     mu, var = torch.tensor([[[0.1, -0.2, 0.3]]]), torch.tensor([[[0.5, 1.5, 0.2]]])
     mix = make_mixture(mu, var, torch.zeros(1, 1))

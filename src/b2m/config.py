@@ -127,7 +127,12 @@ class InspectConfig:
 TASK_NAMES = tuple(TASKS)
 
 
-def _check_train(steps: int, batch_size: int, lr: float, eval_every: int) -> None:
+PRECISIONS = ("auto", "bf16", "fp32")
+
+
+def _check_train(steps: int, batch_size: int, lr: float, eval_every: int, precision: str) -> None:
+    if precision not in PRECISIONS:
+        raise ValueError(f"--precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
     if steps < 1:
         raise ValueError(f"--steps must be >= 1, got {steps}")
     if batch_size < 1:
@@ -158,6 +163,10 @@ class TrainEncoderConfig:
     """Weight of the anchor term mean ||E(o_0)||^2."""
     eval_every: int = 250
     """Evaluate on the valid episodes (and keep the best) every this many steps."""
+    precision: str = "fp32"
+    """Training arithmetic: 'fp32'; 'bf16' runs the convolutions under bfloat16 autocast (heads, losses, weights and
+    validation stay fp32; faster on CPUs with AMX, less accurate, see the README); 'auto': bf16 where the CPU has
+    AMX, else fp32. Inference always runs in fp32."""
     seed: int = 0
     """Seed of initialisation and batch sampling."""
     resume: bool = False
@@ -168,7 +177,7 @@ class TrainEncoderConfig:
     """Demonstration datasets on which to measure the latent error after training (task-agnosticism)."""
 
     def __post_init__(self) -> None:
-        _check_train(self.steps, self.batch_size, self.lr, self.eval_every)
+        _check_train(self.steps, self.batch_size, self.lr, self.eval_every, self.precision)
         if self.max_horizon < 1:
             raise ValueError(f"--max-horizon must be >= 1, got {self.max_horizon}")
         if self.anchor_weight < 0:
@@ -212,6 +221,10 @@ class TrainPolicyConfig:
     carrying frames; 0 uses the close threshold for both."""
     eval_every: int = 250
     """Evaluate on the valid episodes (and keep the best) every this many steps."""
+    precision: str = "fp32"
+    """Training arithmetic: 'fp32'; 'bf16' runs the convolutions under bfloat16 autocast (heads, losses, weights and
+    validation stay fp32; faster on CPUs with AMX, less accurate, see the README); 'auto': bf16 where the CPU has
+    AMX, else fp32. Inference always runs in fp32."""
     seed: int = 0
     """Seed of initialisation and batch sampling."""
     resume: bool = False
@@ -220,7 +233,7 @@ class TrainPolicyConfig:
     """Replace an existing run in `out`."""
 
     def __post_init__(self) -> None:
-        _check_train(self.steps, self.batch_size, self.lr, self.eval_every)
+        _check_train(self.steps, self.batch_size, self.lr, self.eval_every, self.precision)
         if self.backbone not in ("cnn", "resnet18"):
             raise ValueError(f"--backbone must be 'cnn' or 'resnet18', got {self.backbone!r}")
         if self.pretrained is not None and self.backbone != "resnet18":
@@ -265,6 +278,10 @@ class TrainDensityConfig:
     """eps is calibrated as this quantile of log rho over held-out demonstration latents."""
     eval_every: int = 250
     """Evaluate the valid NLL (and keep the best) every this many steps."""
+    precision: str = "fp32"
+    """Training arithmetic: 'fp32'; 'bf16' runs the convolutions under bfloat16 autocast (heads, losses, weights and
+    validation stay fp32; faster on CPUs with AMX, less accurate, see the README); 'auto': bf16 where the CPU has
+    AMX, else fp32. Inference always runs in fp32."""
     seed: int = 0
     """Seed of initialisation and batch sampling."""
     resume: bool = False
@@ -273,7 +290,7 @@ class TrainDensityConfig:
     """Replace an existing run in `out`."""
 
     def __post_init__(self) -> None:
-        _check_train(self.steps, self.batch_size, self.lr, self.eval_every)
+        _check_train(self.steps, self.batch_size, self.lr, self.eval_every, self.precision)
         if not 1 <= self.steps_per_episode <= self.batch_size:
             raise ValueError(f"--steps-per-episode must be in [1, --batch-size], got {self.steps_per_episode}")
         if self.n_components < 1:

@@ -30,6 +30,16 @@ def as_image_batch(images, image_size: int) -> torch.Tensor:
     return x.permute(0, 3, 1, 2).contiguous(memory_format=torch.channels_last)  # (B, 3, H, W)
 
 
+def fp32_head():
+    """A region where bf16 autocast is off: heads and losses stay fp32 when the trunk trains in bf16.
+
+    The encoder's z must resolve millimetres over a ~0.5 m workspace, finer than bf16's
+    8-bit mantissa; the heads cost little next to the convolutions, which is where bf16
+    (AMX on this CPU) pays. A no-op outside autocast.
+    """
+    return torch.autocast("cpu", enabled=False)
+
+
 def trunk_strides(image_size: int, n_layers: int = 5, target: int = 6) -> list[int]:
     """Strides for the paper's 5 conv layers (k3, no padding), adapted to the image size.
 

@@ -15,7 +15,7 @@ from torch import nn
 from torch import distributions as D
 from torch.nn import functional as F
 
-from b2m.models.common import conv_trunk, trunk_out_size
+from b2m.models.common import conv_trunk, fp32_head, trunk_out_size
 
 
 @dataclass(frozen=True)
@@ -71,6 +71,10 @@ class DensityNet(nn.Module):
         return self.trunk(o0 - 0.5)  # (B, C, s, s)
 
     def mixture_params(self, fmap: torch.Tensor, g: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        with fp32_head():
+            return self._mixture_params(fmap.to(self.fc1.weight.dtype), g)  # back from bf16
+
+    def _mixture_params(self, fmap: torch.Tensor, g: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         B = fmap.shape[0]
         n, d = self.cfg.n_components, self.cfg.latent_dim
         h = F.relu(self.fc1(torch.flatten(fmap, 1)))

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from b2m.models.common import as_image_batch, conv_trunk, trunk_out_size
+from b2m.models.common import as_image_batch, conv_trunk, fp32_head, trunk_out_size
 
 
 @dataclass(frozen=True)
@@ -37,7 +37,9 @@ class Encoder(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """x: (B, 3, H, W) float in [0, 1] -> z: (B, 3), in the action's units (metres)."""
-        return self.head(self.trunk(x - 0.5))
+        h = self.trunk(x - 0.5)  # (B, 8, s, s)
+        with fp32_head():
+            return self.head(h.to(self.head[1].weight.dtype))  # back from bf16
 
     @torch.no_grad()
     def encode(self, images) -> torch.Tensor:

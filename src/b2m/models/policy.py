@@ -15,7 +15,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from b2m.models.common import as_image_batch
+from b2m.models.common import as_image_batch, fp32_head
 
 Backbone = Literal["cnn", "resnet18"]
 
@@ -132,12 +132,13 @@ class BCPolicy(nn.Module):
 
     def forward(self, x: torch.Tensor, gripper: torch.Tensor | None = None) -> torch.Tensor:
         """x: (B, 3, H, W) in [0, 1]; gripper: (B, 1). Returns raw (B, 4): normalised xyz, gripper logit."""
-        f = self.backbone((x - self.img_mean) / self.img_std)
+        f = self.backbone((x - self.img_mean) / self.img_std).to(self.head[0].weight.dtype)  # back from bf16
         if self.cfg.use_gripper:
             if gripper is None:
                 raise ValueError("this policy was trained with the gripper state; pass gripper (B, 1)")
             f = torch.cat([f, gripper.float().view(-1, 1)], 1)
-        return self.head(f)
+        with fp32_head():
+            return self.head(f)
 
     def to_action(self, raw: torch.Tensor) -> torch.Tensor:
         """Raw outputs (B, 4) -> env actions (B, 4): xyz in metres, gripper probability."""

@@ -98,13 +98,33 @@ def _restore_optimizer(opt: torch.optim.Optimizer, tensors: dict[str, torch.Tens
     opt.load_state_dict({"state": state, "param_groups": opt.state_dict()["param_groups"]})
 
 
+CPUINFO = Path("/proc/cpuinfo")
+
+
+def resolve_precision(precision: str) -> str:
+    """'auto' -> 'bf16' on CPUs with AMX (Linux /proc/cpuinfo flag amx_bf16), else 'fp32'."""
+    if precision != "auto":
+        return precision
+    try:
+        flags = CPUINFO.read_text()
+    except OSError:
+        return "fp32"
+    return "bf16" if " amx_bf16" in flags else "fp32"
+
+
 def fit(loop: Loop, out: Path, steps: int, lr: float, eval_every: int, resume: bool = False,
-        desc: str = "train") -> dict[str, Any]:
-    """Train ``loop.model`` with Adam (cosine-decayed lr) for ``steps`` steps, keeping the best on validation."""
+        desc: str = "train", precision: str = "fp32") -> dict[str, Any]:
+    """Train ``loop.model`` with Adam (cosine-decayed lr) for ``steps`` steps, keeping the best on validation.
+
+    ``precision`` 'bf16' computes the training losses under bfloat16 autocast (the models
+    keep their heads in fp32, see ``fp32_head``); weights, Adam and validation stay fp32.
+    """
     out = Path(out)
     model = loop.model
+    bf16 = resolve_precision(precision) == "bf16"
     opt = torch.optim.Adam(model.parameters(), lr=lr)
-    metrics: dict[str, Any] = {"train": [], "valid": [], "best_step": None, "best_valid": float("inf")}
+    metrics: dict[str, Any] = {"train": [], "valid": [], "best_step": None, "best_valid": float("inf"),
+                               "precision": "bf16" if bf16 else "fp32"}
     start, elapsed0 = 0, 0.0
     if resume:
         state = json.loads((out / "state.json").read_text())
@@ -138,7 +158,8 @@ def fit(loop: Loop, out: Path, steps: int, lr: float, eval_every: int, resume: b
         for step in range(start + 1, steps + 1):
             seed = loop.train_cfg.get("seed", 0)
             batch = loop.batch(np.random.default_rng([seed, step]))
-            loss, logs = loop.loss(batch)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+                loss, logs = loop.loss(batch)
             for group in opt.param_groups:
                 group["lr"] = cosine_lr(lr, step, steps)
             opt.zero_grad(set_to_none=True)

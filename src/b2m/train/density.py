@@ -89,7 +89,8 @@ def run(cfg: TrainDensityConfig) -> dict[str, Any]:
     loop = Loop("density", net, train_cfg, batch, loss, evaluate,
                 extra_config=lambda: {"encoder_run": str(Path(cfg.encoder).resolve()), "encoder_digest": digest,
                                       "calibration": calib})
-    metrics = fit(loop, cfg.out, cfg.steps, cfg.lr, cfg.eval_every, cfg.resume, desc="train density")
+    metrics = fit(loop, cfg.out, cfg.steps, cfg.lr, cfg.eval_every, cfg.resume, desc="train density",
+                  precision=cfg.precision)
     best, _ = load_model(cfg.out, "density")
     calib.update(calibrate(best, valid, z_valid, train, cfg.calibration_quantile))
     write_calibration(cfg.out, "density", calib)
