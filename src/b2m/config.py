@@ -403,6 +403,9 @@ class EvalConfig:
     """Gate offset; default: calibrated on held-out demonstrations."""
     tau: float | None = None
     """Gate temperature; default 0.5 for the log gate."""
+    blend: str = "linear"
+    """'linear': rho_bar * pi + (1 - rho_bar) * pi_R (the paper's); 'tangent': only the part of pi that descends the
+    density is faded out, so that BC and recovery cannot cancel (see the README)."""
     gripper_threshold: float | None = None
     """p(close) at which BC closes the gripper; default: calibrated when the policy was trained (0.5: the authors')."""
     release_threshold: float | None = None
@@ -438,6 +441,8 @@ class EvalConfig:
             raise ValueError(f"--recovery-mode must be 'log-unit' or 'density', got {self.recovery_mode!r}")
         if self.gate_mode not in ("log", "density"):
             raise ValueError(f"--gate-mode must be 'log' or 'density', got {self.gate_mode!r}")
+        if self.blend not in ("linear", "tangent"):
+            raise ValueError(f"--blend must be 'linear' or 'tangent', got {self.blend!r}")
 
 
 @dataclass(frozen=True)

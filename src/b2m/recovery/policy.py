@@ -44,10 +44,15 @@ class GateConfig:
     """Offset. None: calibrated; 'log' uses the q-quantile of held-out log rho, 'density' minus the q-quantile of rho."""
     tau: float | None = None
     """Temperature. None: 0.5 for 'log' (authors' value); half the calibrated rho quantile for 'density'."""
+    blend: Literal["linear", "tangent"] = "linear"
+    """'linear': rho_bar * pi + (1 - rho_bar) * pi_R (the paper's). 'tangent': pi minus (1 - rho_bar) times the
+    part of pi that descends the density, plus (1 - rho_bar) * pi_R, so that BC and pi_R never cancel."""
 
     def __post_init__(self) -> None:
         if self.mode not in ("log", "density"):
             raise ValueError(f"gate mode must be 'log' or 'density', got {self.mode!r}")
+        if self.blend not in ("linear", "tangent"):
+            raise ValueError(f"blend must be 'linear' or 'tangent', got {self.blend!r}")
         if self.tau is not None and not self.tau > 0:
             raise ValueError(f"tau must be > 0, got {self.tau}")
 
@@ -57,7 +62,7 @@ class Gate:
 
     def __init__(self, cfg: GateConfig, calibration: dict[str, float] | None = None) -> None:
         calib = calibration or {}
-        self.mode = cfg.mode
+        self.mode, self.blend = cfg.mode, cfg.blend
         if cfg.mode == "log":
             self.eps = cfg.eps if cfg.eps is not None else _need(calib, "eps_log")
             self.tau = cfg.tau if cfg.tau is not None else 0.5
@@ -210,9 +215,23 @@ class Recovery:
         info = self.assess(obs, x)
         rho_bar = info["rho_bar"]
         a = base.astype(np.float64)
-        a[:3] = rho_bar * base[:3] + (1.0 - rho_bar) * info["recovery_action"]
+        a[:3] = blend_translation(self.gate.blend, rho_bar, a[:3], info["recovery_action"])
         a = np.nan_to_num(a, nan=0.0)
         return np.clip(a, self.action_low, self.action_high).astype(np.float32), {**info, "bc_action": base}
+
+
+def blend_translation(kind: str, rho_bar: float, pi: np.ndarray, rec: np.ndarray) -> np.ndarray:
+    """The translation of the augmented action from BC's ``pi`` (3,) and the recovery's ``rec`` (3,)."""
+    if kind == "linear":
+        return rho_bar * pi + (1.0 - rho_bar) * rec
+    # 'tangent': at the density's edge a linear blend of a BC that points outwards and a
+    # pi_R that points inwards comes to rest (measured: the main failure after large
+    # pushes). Removing only the outward part of pi keeps BC's motion along the edge.
+    n = float(np.linalg.norm(rec))
+    if n < 1e-12:  # no usable gradient (pi_R = 0): the same as the linear blend
+        return rho_bar * pi
+    u = rec / n
+    return pi - (1.0 - rho_bar) * min(0.0, float(pi @ u)) * u + (1.0 - rho_bar) * rec
 
 
 class AugmentedPolicy(BCAgent):

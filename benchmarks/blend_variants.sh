@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# The linear blend (the paper's) against the tangent blend, in every BC+R cell of the tables.
+#   bash benchmarks/blend_variants.sh [results] [SEEDS...]
+# For each evaluation seed (default: 1 and 2, disjoint from the tables' 0), runs `b2m eval` of BC+R with
+# `--blend linear` and `--blend tangent` on the runs of a `b2m reproduce` folder: pick-and-drop nominal and
+# perturbed, the shifted-action BC nominal and perturbed, push nominal; 100 episodes each. BC alone is run
+# on the same seeds for reference. Eval JSONs land in <results>/blend/; prints one line per cell.
+set -euo pipefail
+R=${1:-results}; shift || true
+SEEDS=${*:-1 2}
+export MUJOCO_GL=egl
+B=.venv/bin/b2m; RUNS=$R/runs; OUT=$R/blend; mkdir -p $OUT
+show() { .venv/bin/python -c "import json,sys; d=json.load(open(sys.argv[1])); r=d['rates']; print(*sys.argv[2:], *(f'{k} {v[\"successes\"]}' for k, v in r.items()), flush=True)" "$@"; }
+cell() {  # seed, label, task, policy, density, condition
+  local s=$1 label=$2 task=$3 pol=$4 den=$5 c=$6
+  $B eval --task $task --condition $c --policy $RUNS/$pol --seed $s --out $OUT/s$s-$label-bc.json > /dev/null
+  show $OUT/s$s-$label-bc.json "seed $s $label BC:"
+  for blend in linear tangent; do
+    $B eval --task $task --condition $c --policy $RUNS/$pol --encoder $RUNS/encoder --density $RUNS/$den \
+       --blend $blend --seed $s --out $OUT/s$s-$label-$blend.json > /dev/null
+    show $OUT/s$s-$label-$blend.json "seed $s $label BC+R $blend:"
+  done
+}
+for s in $SEEDS; do
+  cell $s nominal pick-and-drop bc-pick-and-drop density-pick-and-drop nominal
+  cell $s perturbed pick-and-drop bc-pick-and-drop density-pick-and-drop perturbed
+  cell $s shifted-nominal pick-and-drop bc-pick-and-drop-shift1 density-pick-and-drop nominal
+  cell $s shifted-perturbed pick-and-drop bc-pick-and-drop-shift1 density-pick-and-drop perturbed
+  cell $s push push bc-push density-push nominal
+done
