@@ -172,6 +172,25 @@ def test_gate_is_monotone(mode):
     assert gate(float("nan")) == 0.0
 
 
+def test_tangent_blend_never_cancels_and_matches_the_ends():
+    from b2m.recovery.policy import blend_translation
+
+    rec = np.array([0.02, 0.0, 0.0])  # pi_R: up the density along +x
+    pi = np.array([-0.03, 0.01, 0.0])  # BC: mostly outwards, a little along the edge
+    ws = np.linspace(0, 1, 101)
+    lin = [np.linalg.norm(blend_translation("linear", w, pi, rec)) for w in ws]
+    tan = [blend_translation("tangent", w, pi, rec) for w in ws]
+    assert min(lin) < 0.005  # at rho_bar = 0.4 the linear blend keeps only 0.4 of BC's sideways 0.01
+    assert min(np.linalg.norm(a) for a in tan) >= 0.01  # the tangent blend keeps BC's motion along the edge
+    assert np.allclose(tan[-1], pi) and np.allclose(tan[0], [0.02, 0.01, 0.0])  # rho_bar 1: BC; 0: pi_R + tangent
+    assert all(a[0] >= w * pi[0] + (1 - w) * rec[0] - 1e-12 for w, a in zip(ws, tan))  # never less climb than linear
+    inwards = np.array([0.01, 0.01, 0.0])  # BC already climbs: nothing of it is removed
+    assert np.allclose(blend_translation("tangent", 0.3, inwards, rec), inwards + 0.7 * rec)
+    assert np.allclose(blend_translation("tangent", 0.3, pi, np.zeros(3)), 0.3 * pi)  # no gradient: as linear
+    with pytest.raises(ValueError, match="blend must be 'linear' or 'tangent'"):
+        GateConfig(blend="sum")
+
+
 def _dot_images(pos: np.ndarray, s: int = 32) -> torch.Tensor:
     """Images of a bright dot at 2-D positions pos (N, 2) in [-1, 1]."""
     yy, xx = np.mgrid[0:s, 0:s] / (s - 1) * 2 - 1

@@ -215,7 +215,9 @@ class Recovery:
         info = self.assess(obs, x)
         rho_bar = info["rho_bar"]
         a = base.astype(np.float64)
-        a[:3] = blend_translation(self.gate.blend, rho_bar, a[:3], info["recovery_action"])
+        # base[:3] stays float32 here: rho_bar * base in float32, as the tables' runs computed it
+        # (closed-loop rollouts are chaotic, and a 1e-8 change moves single cells by several points)
+        a[:3] = blend_translation(self.gate.blend, rho_bar, base[:3], info["recovery_action"])
         a = np.nan_to_num(a, nan=0.0)
         return np.clip(a, self.action_low, self.action_high).astype(np.float32), {**info, "bc_action": base}
 
