@@ -153,7 +153,8 @@ class Recovery:
     Holds the encoder E, the conditional density rho(z | o_0, g), pi_R and the gate.
     ``reset(first_obs)`` caches the mixture of o_0 for both gripper states; ``blend``
     replaces the translation of ``base_action`` with
-    ``rho_bar * base[:3] + (1 - rho_bar) * pi_R(E(s))`` and keeps its gripper bit.
+    ``rho_bar * base[:3] + (1 - rho_bar) * pi_R(E(s))`` (``GateConfig.blend`` 'linear', the
+    default; 'tangent' is b2m's variant, see :func:`blend_translation`) and keeps its gripper bit.
     The base action is whatever produced ``[dx, dy, dz, gripper]`` (a b2m BC run, your
     own network, a scripted controller): see :class:`RecoveryWrapper`.
     """
