@@ -15,7 +15,7 @@ timed() {  # timed NAME CMD...: run quietly, print the wall time
   "$@" > $OUT/$name.log 2>&1
   echo "$name: $((SECONDS - t0)) s"
 }
-show() { python -c "import json,sys; r=json.load(open(sys.argv[1]))['rates']; print(sys.argv[2], *(f'{k} {v[\"successes\"]}' for k, v in r.items()))" "$@"; }
+source benchmarks/common.sh
 timed collect-explore $B collect explore --image-size $SIZE --out $D/explore.hdf5 --overwrite
 timed collect-demos $B collect demos --task pick-and-drop --image-size $SIZE --out $D/pick-and-drop.hdf5 --overwrite
 timed train-encoder $B train encoder --data $D/explore.hdf5 --out $R/encoder --overwrite --diagnose-data $D/pick-and-drop.hdf5

@@ -10,7 +10,7 @@ R=${1:-results}; shift || true
 STEPS=${*:-350 1250}
 export MUJOCO_GL=egl
 B=.venv/bin/b2m; RUNS=$R/runs; OUT=$R/backbones; mkdir -p $OUT
-show() { .venv/bin/python -c "import json,sys; d=json.load(open(sys.argv[1])); r=d['rates']; print(sys.argv[2], *(f'{k} {v[\"successes\"]}' for k, v in r.items()), 'mean length', d['mean_length'])" "$@"; }
+source benchmarks/common.sh; export SHOW_LENGTH=1
 for s in $STEPS; do
   run=$OUT/bc-resnet18-$s
   $B train policy --backbone resnet18 --data $R/data/pick-and-drop.hdf5 --out $run --steps $s \

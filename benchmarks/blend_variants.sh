@@ -10,7 +10,7 @@ R=${1:-results}; shift || true
 SEEDS=${*:-1 2}
 export MUJOCO_GL=egl
 B=.venv/bin/b2m; RUNS=$R/runs; OUT=$R/blend; mkdir -p $OUT
-show() { .venv/bin/python -c "import json,sys; d=json.load(open(sys.argv[1])); r=d['rates']; print(*sys.argv[2:], *(f'{k} {v[\"successes\"]}' for k, v in r.items()), flush=True)" "$@"; }
+source benchmarks/common.sh
 cell() {  # seed, label, task, policy, density, condition
   local s=$1 label=$2 task=$3 pol=$4 den=$5 c=$6
   $B eval --task $task --condition $c --policy $RUNS/$pol --seed $s --out $OUT/s$s-$label-bc.json > /dev/null

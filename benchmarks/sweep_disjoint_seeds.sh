@@ -8,7 +8,7 @@ set -euo pipefail
 R=${1:-results}; WHAT=${2:-release}
 export MUJOCO_GL=egl
 B=.venv/bin/b2m; RUNS=$R/runs; OUT=$R/sweeps; mkdir -p $OUT
-show() { python -c "import json,sys; r=json.load(open(sys.argv[1]))['rates']; print(sys.argv[2], *(f'{k} {v[\"successes\"]}' for k, v in r.items()))" "$@"; }
+source benchmarks/common.sh
 ev() {  # ev NAME TASK CONDITION ARGS...
   local name=$1 task=$2 c=$3; shift 3
   $B eval --task $task --condition $c --episodes 100 --seed 1 --out $OUT/$name.json "$@" > /dev/null
