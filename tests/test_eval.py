@@ -123,3 +123,43 @@ def test_eval_config_errors():
         EvalConfig(expert=True, condition="windy")
     with pytest.raises(ValueError, match="--max-episode-steps must be >= 1"):
         EvalConfig(expert=True, max_episode_steps=0)
+
+
+def test_capture_keeps_only_the_steps_the_policy_chose():
+    from b2m.evaluate.rollout import STEP_KEYS, run_episode
+
+    cfg = EvalConfig(task="pick-and-drop", expert=True, condition="perturbed", episodes=1, workers=1)
+    seen = []
+    rec = run_episode(cfg, 0, env=make_env("pick-and-drop"), capture=True,
+                      on_step=lambda t, info, a, pinfo, forced: seen.append((forced, a.copy(), info["ee_pos"].copy())))
+    steps = rec["steps"]
+    p = cfg.perturbation
+    assert rec["takeover_step"] == p.start_step + p.push_steps + p.pause_steps
+    chosen = [(a, ee) for forced, a, ee in seen if not forced]
+    assert set(steps) == set(STEP_KEYS) and all(len(v) == len(chosen) == rec["length"] - rec["takeover_step"]
+                                                 for v in steps.values())
+    assert np.allclose(steps["actions"], [a for a, _ in chosen]) and np.allclose(steps["states/ee_pos"],
+                                                                               [ee for _, ee in chosen])
+    assert steps["obs/image"].dtype == np.uint8 and steps["dones"][-1] and not steps["dones"][:-1].any()
+
+
+def test_collect_rollouts_appends_to_the_demonstrations(trained, tiny_demos, tiny_push, tmp_path):
+    from b2m.data import open_dataset
+
+    enc, bc, den = trained
+    out = tmp_path / "with-rollouts.hdf5"
+    args = ["collect", "rollouts", "--policy", str(bc), "--encoder", str(enc), "--density", str(den),
+            "--demos", str(tiny_demos), "--episodes", "2", "--workers", "1", "--keep-failures", "--out", str(out)]
+    assert main(args) == 0
+    with open_dataset(tiny_demos) as ds:
+        n_demos, valid = len(ds.episodes), len(ds.valid)
+    with open_dataset(out) as ds:
+        assert len(ds.episodes) == n_demos + 2 and len(ds.valid) == valid  # the rollouts all go to train
+        rollouts = [ds.attrs(n) for n in ds.episodes[n_demos:]]
+        assert all(a["source"] == "rollout:bc+r:perturbed" and a["takeover_step"] == 44 for a in rollouts)
+        assert set(ds.episodes[n_demos:]) <= set(ds.train)
+        assert ds.env_args["rollouts"][0]["episodes"] == 2
+    assert main(args) == 2  # exists: refused before any rollout runs
+    bad = [*args[:-2], "--out", str(tmp_path / "bad.hdf5")]
+    bad[bad.index(str(tiny_demos))] = str(tiny_push)
+    assert main(bad) == 2 and not (tmp_path / "bad.hdf5").exists()

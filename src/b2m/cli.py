@@ -74,6 +74,7 @@ def _register_optional() -> None:
         ("train", "policy"): ("TrainPolicyConfig", "b2m.train.policy", "run"),
         ("train", "density"): ("TrainDensityConfig", "b2m.train.density", "run"),
         ("diagnose", "encoder"): ("DiagnoseEncoderConfig", "b2m.train.diagnostics", "run_diagnose"),
+        ("collect", "rollouts"): ("CollectRolloutsConfig", "b2m.evaluate.harvest", "run"),
         ("eval",): ("EvalConfig", "b2m.evaluate.cli", "run"),
         ("score",): ("ScoreConfig", "b2m.evaluate.score", "run"),
         ("reproduce",): ("ReproduceConfig", "b2m.evaluate.reproduce", "run"),

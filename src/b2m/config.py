@@ -446,6 +446,51 @@ class EvalConfig:
 
 
 @dataclass(frozen=True)
+class CollectRolloutsConfig:
+    """Collect a policy's own successful rollouts (e.g. BC+recovery after pushes) as demonstrations, for BC to learn from."""
+
+    policy: Path
+    """BC run folder."""
+    encoder: Path | None = None
+    """Encoder run folder (with --density: the rollouts are BC+recovery's, the point of this command)."""
+    density: Path | None = None
+    """Density run folder (with --encoder)."""
+    task: str = "pick-and-drop"
+    """Task name."""
+    condition: str = "perturbed"
+    """'perturbed' (the pushes recovery learns to undo) or 'nominal'."""
+    episodes: int = 300
+    """Rollouts to run; only the successful ones are kept unless --keep-failures."""
+    seed: int = 100
+    """Evaluation seed of the rollouts (see `b2m eval --seed`): keep it apart from the seeds you evaluate on."""
+    demos: Path | None = None
+    """A demonstration set to copy in first, with its train/valid masks; the rollouts all go to mask/train."""
+    out: Path = Path("data/rollouts.hdf5")
+    """Output HDF5 file."""
+    overwrite: bool = False
+    """Replace `out` if it exists."""
+    keep_failures: bool = False
+    """Keep the unsuccessful rollouts too."""
+    valid_fraction: float = 0.1
+    """Without --demos: fraction of the rollouts put in mask/valid."""
+    workers: int = field(default_factory=lambda: __import__("os").cpu_count() or 1)
+    """Worker processes (spawned). Results do not depend on it."""
+    perturbation: PerturbationConfig = field(default_factory=PerturbationConfig)
+    """Perturbation protocol (used when --condition perturbed)."""
+    blend: str = "linear"
+    """BC+recovery blend, as in `b2m eval --blend`."""
+
+    def __post_init__(self) -> None:
+        _check_fraction("--valid-fraction", self.valid_fraction)
+        self.eval_config()  # the policy, condition and blend checks of `b2m eval`
+
+    def eval_config(self) -> EvalConfig:
+        return EvalConfig(task=self.task, policy=self.policy, encoder=self.encoder, density=self.density,
+                          condition=self.condition, episodes=self.episodes, seed=self.seed, workers=self.workers,
+                          perturbation=self.perturbation, blend=self.blend, out=self.out.with_suffix(".json"))
+
+
+@dataclass(frozen=True)
 class ReproduceConfig:
     """From nothing to the paper's Tables I and II: collect, train, evaluate, plot (cached stages)."""
 

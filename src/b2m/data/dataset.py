@@ -62,6 +62,12 @@ class Episode:
     def __len__(self) -> int:
         return len(self.actions)
 
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The arrays keyed as in the file (:data:`EPISODE_KEYS`), ready for :meth:`DatasetWriter.add`."""
+        return {"obs/image": self.image, "obs/gripper": self.gripper, "actions": self.actions,
+                "rewards": self.rewards, "dones": self.dones, "states/ee_pos": self.ee_pos,
+                "states/object_pos": self.object_pos}
+
 
 def _demo_sort_key(name: str) -> int:
     m = re.fullmatch(r"demo_(\d+)", name)
@@ -261,6 +267,7 @@ class DatasetWriter:
         return name
 
     def finish(self, valid_fraction: float, seed: int) -> Path:
+        """Split the episodes at random (seeded) into mask/train and mask/valid, then rename into place."""
         names = np.array([f"demo_{i}" for i in range(self._n)])
         if self._n == 0:
             self.abort()
@@ -268,8 +275,16 @@ class DatasetWriter:
         rng = np.random.default_rng(seed)
         perm = rng.permutation(self._n)
         n_valid = max(1, round(valid_fraction * self._n)) if self._n > 1 else 0
-        valid = sorted(names[perm[:n_valid]].tolist(), key=_demo_sort_key)
-        train = sorted(names[perm[n_valid:]].tolist(), key=_demo_sort_key)
+        return self.finish_with_masks(names[perm[n_valid:]].tolist(), names[perm[:n_valid]].tolist())
+
+    def finish_with_masks(self, train: list[str], valid: list[str]) -> Path:
+        """Write the given episode-level split (names returned by :meth:`add`), then rename into place."""
+        written = {f"demo_{i}" for i in range(self._n)}
+        if self._n == 0 or (set(train) | set(valid)) - written or set(train) & set(valid):
+            self.abort()
+            raise ValueError(f"bad split for {self.out}: {len(train)} train and {len(valid)} valid names for "
+                             f"{self._n} episodes (they must be written episodes, in one mask each)")
+        train, valid = sorted(train, key=_demo_sort_key), sorted(valid, key=_demo_sort_key)
         mask = self._f.create_group("mask")
         mask.create_dataset("train", data=np.array(train, dtype="S"))
         mask.create_dataset("valid", data=np.array(valid, dtype="S"))

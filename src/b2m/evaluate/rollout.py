@@ -23,6 +23,8 @@ from b2m.config import EvalConfig, PerturbationConfig, to_json_dict
 from b2m.envs import make_env
 
 EVAL_SEED_BASE = 1_000_000
+# the per-step arrays a captured episode keeps, in dataset layout (b2m.data.dataset.EPISODE_KEYS)
+STEP_KEYS = ("obs/image", "obs/gripper", "actions", "rewards", "dones", "states/ee_pos", "states/object_pos")
 
 
 def eval_seed(seed: int, i: int) -> int:
@@ -67,8 +69,12 @@ def _make_agent(cfg: EvalConfig):
 
 
 def run_episode(cfg: EvalConfig, i: int, agent=None, env=None, manifold: np.ndarray | None = None,
-                on_step: Callable[..., None] | None = None) -> dict[str, Any]:
-    """Episode i of ``cfg``. ``on_step(t, info, action, policy_info, forced)`` sees every step before it is taken."""
+                on_step: Callable[..., None] | None = None, capture: bool = False) -> dict[str, Any]:
+    """Episode i of ``cfg``. ``on_step(t, info, action, policy_info, forced)`` sees every step before it is taken.
+
+    ``capture`` keeps the steps the policy was in control of (not the push or the pause) in
+    dataset layout under ``rec["steps"]``, for :mod:`b2m.evaluate.harvest`.
+    """
     from b2m.experts import make_expert
 
     seed = eval_seed(cfg.seed, i)
@@ -86,6 +92,7 @@ def run_episode(cfg: EvalConfig, i: int, agent=None, env=None, manifold: np.ndar
     rho_bars, grasp = [], False
     t, done, push_disp = 0, False, None
     start_ee = info["ee_pos"].copy()
+    steps: dict[str, list] = {k: [] for k in STEP_KEYS}
     while not done:
         forced = perturbation_action(p, theta, t) if theta is not None else None
         rho_bar, pinfo = None, {}
@@ -106,7 +113,15 @@ def run_episode(cfg: EvalConfig, i: int, agent=None, env=None, manifold: np.ndar
                 trace["dist"].append(float(np.linalg.norm(manifold - info["ee_pos"], axis=1).min()))
         if on_step is not None:
             on_step(t, info, a, pinfo, forced is not None)
-        obs, _, term, trunc, info = env.step(a)
+        keep = capture and forced is None
+        if keep:
+            for k, v in (("obs/image", obs["image"]), ("obs/gripper", obs["gripper"]), ("actions", a),
+                         ("states/ee_pos", info["ee_pos"]), ("states/object_pos", info["object_pos"])):
+                steps[k].append(np.array(v, copy=True))
+        obs, reward, term, trunc, info = env.step(a)
+        if keep:
+            steps["rewards"].append(reward)
+            steps["dones"].append(term or trunc)
         if theta is not None and t == p.start_step + p.push_steps - 1:
             push_disp = (info["ee_pos"] - start_ee).tolist()
         t += 1
@@ -124,6 +139,9 @@ def run_episode(cfg: EvalConfig, i: int, agent=None, env=None, manifold: np.ndar
     if record:
         rec["frames"] = np.stack(frames)
         rec["trace"] = trace
+    if capture:
+        rec["takeover_step"] = t - len(steps["actions"])
+        rec["steps"] = {k: np.stack(v) if v else np.zeros((0,)) for k, v in steps.items()}
     return rec
 
 
@@ -131,28 +149,30 @@ def run_episode(cfg: EvalConfig, i: int, agent=None, env=None, manifold: np.ndar
 _W: dict[str, Any] = {}
 
 
-def _worker_init(cfg: EvalConfig, manifold) -> None:
+def _worker_init(cfg: EvalConfig, manifold, capture: bool = False) -> None:
     import torch
 
     torch.set_num_threads(1)
-    _W["cfg"], _W["manifold"] = cfg, manifold
+    _W["cfg"], _W["manifold"], _W["capture"] = cfg, manifold, capture
     _W["agent"] = agent = _make_agent(cfg)
     size = agent.bc.cfg.image_size if agent is not None else 64
     _W["env"] = make_env(cfg.task, image_size=size, max_episode_steps=cfg.max_episode_steps)
 
 
 def _worker_run(i: int) -> dict[str, Any]:
-    return run_episode(_W["cfg"], i, _W["agent"], _W["env"], _W["manifold"])
+    return run_episode(_W["cfg"], i, _W["agent"], _W["env"], _W["manifold"], capture=_W["capture"])
 
 
-def run_episodes(cfg: EvalConfig, manifold: np.ndarray | None = None) -> list[dict[str, Any]]:
+def run_episodes(cfg: EvalConfig, manifold: np.ndarray | None = None, capture: bool = False,
+                 desc: str | None = None) -> list[dict[str, Any]]:
+    """Episodes 0..cfg.episodes-1 of ``cfg``, sorted; ``capture``: see :func:`run_episode`."""
     n = cfg.episodes
-    desc = f"eval {cfg.task} {cfg.condition} {'expert' if cfg.expert else ('bc+r' if cfg.encoder else 'bc')}"
+    desc = desc or f"eval {cfg.task} {cfg.condition} {'expert' if cfg.expert else ('bc+r' if cfg.encoder else 'bc')}"
     if cfg.workers == 1:
-        _worker_init(cfg, manifold)
+        _worker_init(cfg, manifold, capture)
         return [_worker_run(i) for i in tqdm(range(n), desc=desc, unit="ep")]
     ctx = mp.get_context("spawn")  # forking after a GL context exists hangs the child
-    with ctx.Pool(min(cfg.workers, n), initializer=_worker_init, initargs=(cfg, manifold)) as pool:
+    with ctx.Pool(min(cfg.workers, n), initializer=_worker_init, initargs=(cfg, manifold, capture)) as pool:
         out = list(tqdm(pool.imap(_worker_run, range(n)), total=n, desc=desc, unit="ep"))
     return sorted(out, key=lambda r: r["episode"])
 
