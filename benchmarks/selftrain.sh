@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # BC retrained on BC+recovery's own successful perturbed rollouts (`b2m collect rollouts`), against the original BC
 # and against a BC given as many extra demonstrator episodes instead.
-#   [TASK=push COLLECT=nominal EXTRA_PUSHES=0 TANGENT=1] bash benchmarks/selftrain.sh [results] [ROUNDS] [SEEDS...]
+#   [TASK=push COLLECT=nominal EXTRA_PUSHES=0 TANGENT=1 SHIFT=1] bash benchmarks/selftrain.sh [results] [ROUNDS] [SEEDS...]
 # Round k collects 400 rollouts (COLLECT: perturbed by default) of the current BC with recovery (rollout seed
 # 99 + k, disjoint from the evaluation seeds), appends the successful ones to the current training set, and trains
 # a new BC with the reproduction's BC settings (2500 steps, training seed 0). Each round's control trains the same
@@ -10,13 +10,16 @@
 # perturbed on each evaluation seed (default: 0, the tables', and 1), and, on seed 0, under two pushes it never
 # trained on (directions in [pi/2, pi) and a 15 cm push; EXTRA_PUSHES=0 leaves them out). TANGENT=1 adds BC+R
 # with `--blend tangent` in the nominal and perturbed cells. TASK defaults to pick-and-drop. 100 episodes per
-# cell. Everything lands in <results>/selftrain/ (other tasks: <results>/selftrain-<task>/); one line per cell.
+# cell. SHIFT=1 starts from the shifted-action BC and trains every BC with `--shift-actions 1`. Everything lands
+# in <results>/selftrain/ (other tasks: <results>/selftrain-<task>/, with SHIFT: a -shift<k> suffix); one line per
+# cell.
 set -euo pipefail
 R=${1:-results}; ROUNDS=${2:-1}; shift 2 || shift $# || true
 SEEDS=${*:-0 1}
 export MUJOCO_GL=egl
 TASK=${TASK:-pick-and-drop}; COLLECT=${COLLECT:-perturbed}; EXTRA_PUSHES=${EXTRA_PUSHES:-1}; TANGENT=${TANGENT:-0}
-OUT=$R/selftrain; [ $TASK = pick-and-drop ] || OUT=$R/selftrain-$TASK
+SHIFT=${SHIFT:-0}; BASE=bc-$TASK; [ $SHIFT = 0 ] || BASE=bc-$TASK-shift$SHIFT
+OUT=$R/selftrain; [ $TASK = pick-and-drop ] || OUT=$R/selftrain-$TASK; [ $SHIFT = 0 ] || OUT=$OUT-shift$SHIFT
 B=.venv/bin/b2m; RUNS=$R/runs; mkdir -p $OUT/data $OUT/runs $OUT/evals
 source benchmarks/common.sh
 DEN="--encoder $RUNS/encoder --density $RUNS/density-$TASK"
@@ -45,7 +48,7 @@ evaluate() {  # label, policy run
 }
 train() {  # data, run folder
   if [ ! -f $2/.selftrain-done ]; then  # a finished run, not one cut off after its first checkpoint
-    $B train policy --data $1 --out $2 --steps 2500 --overwrite && touch $2/.selftrain-done
+    $B train policy --data $1 --out $2 --steps 2500 --shift-actions $SHIFT --overwrite && touch $2/.selftrain-done
   fi
 }
 control() {  # the control for a training set: as many episodes, all from the demonstrator (nominal, no pushes)
@@ -56,7 +59,7 @@ control() {  # the control for a training set: as many episodes, all from the de
   train $OUT/data/$TASK-demos$n.hdf5 $OUT/runs/bc-demos$n
   evaluate demos$n $OUT/runs/bc-demos$n
 }
-policy=$RUNS/bc-$TASK; data=$R/data/$TASK.hdf5
+policy=$RUNS/$BASE; data=$R/data/$TASK.hdf5
 evaluate round0 $policy
 for k in $(seq 1 $ROUNDS); do
   next=$OUT/data/$TASK+round$k.hdf5
