@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # BC retrained on BC+recovery's own successful perturbed rollouts (`b2m collect rollouts`), against the original BC
 # and against a BC given as many extra demonstrator episodes instead.
-#   [TASK=push COLLECT=nominal EXTRA_PUSHES=0 TANGENT=1 SHIFT=1] bash benchmarks/selftrain.sh [results] [ROUNDS] [SEEDS...]
+#   [TASK=push COLLECT=nominal EXTRA_PUSHES=0 TANGENT=1 SHIFT=1 CAP=70] bash benchmarks/selftrain.sh [results] [ROUNDS] [SEEDS...]
 # Round k collects 400 rollouts (COLLECT: perturbed by default) of the current BC with recovery (rollout seed
 # 99 + k, disjoint from the evaluation seeds), appends the successful ones to the current training set, and trains
 # a new BC with the reproduction's BC settings (2500 steps, training seed 0). Each round's control trains the same
@@ -10,7 +10,8 @@
 # perturbed on each evaluation seed (default: 0, the tables', and 1), and, on seed 0, under two pushes it never
 # trained on (directions in [pi/2, pi) and a 15 cm push; EXTRA_PUSHES=0 leaves them out). TANGENT=1 adds BC+R
 # with `--blend tangent` in the nominal and perturbed cells. TASK defaults to pick-and-drop. 100 episodes per
-# cell. SHIFT=1 starts from the shifted-action BC and trains every BC with `--shift-actions 1`. Everything lands
+# cell. CAP=n keeps at most n new rollouts in rounds 2 and up (their files and labels get a -cap<n> suffix, so
+# round 1 is shared with the uncapped runs). SHIFT=1 starts from the shifted-action BC and trains every BC with `--shift-actions 1`. Everything lands
 # in <results>/selftrain/ (other tasks: <results>/selftrain-<task>/, with SHIFT: a -shift<k> suffix); one line per
 # cell.
 set -euo pipefail
@@ -18,7 +19,7 @@ R=${1:-results}; ROUNDS=${2:-1}; shift 2 || shift $# || true
 SEEDS=${*:-0 1}
 export MUJOCO_GL=egl
 TASK=${TASK:-pick-and-drop}; COLLECT=${COLLECT:-perturbed}; EXTRA_PUSHES=${EXTRA_PUSHES:-1}; TANGENT=${TANGENT:-0}
-SHIFT=${SHIFT:-0}; BASE=bc-$TASK; [ $SHIFT = 0 ] || BASE=bc-$TASK-shift$SHIFT
+CAP=${CAP:-}; SHIFT=${SHIFT:-0}; BASE=bc-$TASK; [ $SHIFT = 0 ] || BASE=bc-$TASK-shift$SHIFT
 OUT=$R/selftrain; [ $TASK = pick-and-drop ] || OUT=$R/selftrain-$TASK; [ $SHIFT = 0 ] || OUT=$OUT-shift$SHIFT
 B=.venv/bin/b2m; RUNS=$R/runs; mkdir -p $OUT/data $OUT/runs $OUT/evals
 source benchmarks/common.sh
@@ -62,11 +63,13 @@ control() {  # the control for a training set: as many episodes, all from the de
 policy=$RUNS/$BASE; data=$R/data/$TASK.hdf5
 evaluate round0 $policy
 for k in $(seq 1 $ROUNDS); do
-  next=$OUT/data/$TASK+round$k.hdf5
+  name=round$k; cap=()
+  if [ -n "$CAP" ] && [ $k -ge 2 ]; then name=round$k-cap$CAP; cap=(--max-kept $CAP); fi
+  next=$OUT/data/$TASK+$name.hdf5
   [ -f $next ] || $B collect rollouts --task $TASK --condition $COLLECT --policy $policy $DEN --demos $data \
-    --episodes 400 --seed $((99 + k)) --out $next
-  data=$next; policy=$OUT/runs/bc-round$k
+    --episodes 400 --seed $((99 + k)) "${cap[@]}" --out $next
+  data=$next; policy=$OUT/runs/bc-$name
   train $data $policy
-  evaluate round$k $policy
+  evaluate $name $policy
   control $data
 done

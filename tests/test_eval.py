@@ -159,6 +159,10 @@ def test_collect_rollouts_appends_to_the_demonstrations(trained, tiny_demos, tin
         assert all(a["source"] == "rollout:bc+r:perturbed" and a["takeover_step"] == 44 for a in rollouts)
         assert set(ds.episodes[n_demos:]) <= set(ds.train)
         assert ds.env_args["rollouts"][0]["episodes"] == 2
+    capped = tmp_path / "capped.hdf5"
+    assert main([*args[:-2], "--max-kept", "1", "--out", str(capped)]) == 0
+    with open_dataset(capped) as ds:
+        assert len(ds.episodes) == n_demos + 1
     assert main(args) == 2  # exists: refused before any rollout runs
     bad = [*args[:-2], "--out", str(tmp_path / "bad.hdf5")]
     bad[bad.index(str(tiny_demos))] = str(tiny_push)

@@ -471,6 +471,8 @@ class CollectRolloutsConfig:
     """Replace `out` if it exists."""
     keep_failures: bool = False
     """Keep the unsuccessful rollouts too."""
+    max_kept: int | None = None
+    """Keep at most this many rollouts (the first ones by episode index), to cap their share of the data."""
     valid_fraction: float = 0.1
     """Without --demos: fraction of the rollouts put in mask/valid."""
     workers: int = field(default_factory=lambda: __import__("os").cpu_count() or 1)
@@ -482,6 +484,8 @@ class CollectRolloutsConfig:
 
     def __post_init__(self) -> None:
         _check_fraction("--valid-fraction", self.valid_fraction)
+        if self.max_kept is not None and self.max_kept < 1:
+            raise ValueError(f"--max-kept must be >= 1 (or left out to keep every rollout), got {self.max_kept}")
         self.eval_config()  # the policy, condition and blend checks of `b2m eval`
 
     def eval_config(self) -> EvalConfig:

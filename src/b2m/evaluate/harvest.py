@@ -43,9 +43,10 @@ def collect_rollouts(cfg: CollectRolloutsConfig) -> dict[str, Any]:
     method = "bc+r" if cfg.encoder else "bc"
     records = run_episodes(ecfg, capture=True, desc=f"rollouts {cfg.task} {cfg.condition} {method}")
     kept = [r for r in records if (r["success"] or cfg.keep_failures) and len(r["steps"]["actions"]) > 0]
+    kept = kept[:cfg.max_kept]  # None keeps them all
     source = {"policy": str(cfg.policy), "encoder": str(cfg.encoder) if cfg.encoder else None,
               "density": str(cfg.density) if cfg.density else None, "condition": cfg.condition,
-              "seed": cfg.seed, "episodes": cfg.episodes, "kept": len(kept),
+              "seed": cfg.seed, "episodes": cfg.episodes, "max_kept": cfg.max_kept, "kept": len(kept),
               "successes": sum(r["success"] for r in records)}
     env_args = {**env_args, "rollouts": [*env_args.get("rollouts", []), source]}
     env_args.pop("b2m_version", None)
