@@ -246,6 +246,10 @@ class DatasetWriter:
         self._n = 0
         self._total = 0
 
+    def set_env_args(self, env_args: dict[str, Any]) -> None:
+        """Replace the env_args given at construction (written by finish), for writers opened before they are known."""
+        self._env_args = {**env_args, "b2m_version": b2m.__version__}
+
     def add(self, ep: dict[str, np.ndarray], attrs: dict[str, Any]) -> str:
         name = f"demo_{self._n}"
         T = len(ep["actions"])

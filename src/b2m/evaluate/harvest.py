@@ -38,23 +38,23 @@ def _check_demos(cfg: CollectRolloutsConfig) -> dict[str, Any]:
 def collect_rollouts(cfg: CollectRolloutsConfig) -> dict[str, Any]:
     env_args = _check_demos(cfg)
     ecfg = cfg.eval_config()
-    if cfg.out.exists() and not cfg.overwrite:  # before the rollouts, not after them
-        raise FileExistsError(f"{cfg.out} exists; pass --overwrite to replace it, or choose another --out")
     method = "bc+r" if cfg.encoder else "bc"
-    records = run_episodes(ecfg, capture=True, desc=f"rollouts {cfg.task} {cfg.condition} {method}")
-    kept = [r for r in records if (r["success"] or cfg.keep_failures) and len(r["steps"]["actions"]) > 0]
-    kept = kept[:cfg.max_kept]  # None keeps them all
-    source = {"policy": str(cfg.policy), "encoder": str(cfg.encoder) if cfg.encoder else None,
-              "density": str(cfg.density) if cfg.density else None, "condition": cfg.condition,
-              "seed": cfg.seed, "episodes": cfg.episodes, "max_kept": cfg.max_kept, "kept": len(kept),
-              "successes": sum(r["success"] for r in records)}
-    env_args = {**env_args, "rollouts": [*env_args.get("rollouts", []), source]}
-    env_args.pop("b2m_version", None)
-    if not kept and cfg.demos is None:
-        raise ValueError(f"none of the {cfg.episodes} rollouts succeeded, so there is nothing to write; "
-                         "run more --episodes, or pass --keep-failures")
-    writer = DatasetWriter(cfg.out, env_args, overwrite=cfg.overwrite)
+    # Opened first, so that an existing --out is refused before any rollout runs; the .tmp is
+    # removed if anything below fails.
+    writer = DatasetWriter(cfg.out, {}, overwrite=cfg.overwrite)
     try:
+        records = run_episodes(ecfg, capture=True, desc=f"rollouts {cfg.task} {cfg.condition} {method}")
+        kept = [r for r in records if (r["success"] or cfg.keep_failures) and len(r["steps"]["actions"]) > 0]
+        kept = kept[:cfg.max_kept]  # None keeps them all
+        if not kept and cfg.demos is None:
+            raise ValueError(f"none of the {cfg.episodes} rollouts succeeded, so there is nothing to write; "
+                             "run more --episodes, or pass --keep-failures")
+        source = {"policy": str(cfg.policy), "encoder": str(cfg.encoder) if cfg.encoder else None,
+                  "density": str(cfg.density) if cfg.density else None, "condition": cfg.condition,
+                  "seed": cfg.seed, "episodes": cfg.episodes, "max_kept": cfg.max_kept, "kept": len(kept),
+                  "successes": sum(r["success"] for r in records)}
+        env_args.pop("b2m_version", None)  # the writer stamps its own
+        writer.set_env_args({**env_args, "rollouts": [*env_args.get("rollouts", []), source]})
         train, valid = [], []
         n_demos = 0
         if cfg.demos is not None:
