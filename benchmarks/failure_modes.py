@@ -3,6 +3,7 @@
     python benchmarks/failure_modes.py --results results --condition perturbed --seed 1
     python benchmarks/failure_modes.py --results results --condition perturbed --seed 1 --bc-only
     python benchmarks/failure_modes.py --results results --condition perturbed --seed 0 --magnitude 0.15
+    python benchmarks/failure_modes.py --results results --seed 1 --density density-pick-and-drop-phases3
 
 Same episodes, seeds and protocol as `b2m eval` (``--seed 1`` is disjoint from the tables' seed 0).
 Outcomes, first match wins:
@@ -108,12 +109,14 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--seed", type=int, default=1, help="evaluation seed (the tables use 0)")
     p.add_argument("--bc-only", action="store_true", help="BC alone instead of BC+recovery")
+    p.add_argument("--density", default="density-pick-and-drop",
+                   help="density run under <results>/runs; another than the default adds -<name> to the output name")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--magnitude", type=float, default=None,
                    help="push magnitude in m (default: the protocol's); the output name gets -m<cm>cm")
     a = p.parse_args()
     runs = a.results / "runs"
-    extra = {} if a.bc_only else {"encoder": runs / "encoder", "density": runs / "density-pick-and-drop"}
+    extra = {} if a.bc_only else {"encoder": runs / "encoder", "density": runs / a.density}
     cfg = EvalConfig(task="pick-and-drop", policy=runs / a.policy, condition=a.condition, episodes=a.episodes,
                      seed=a.seed, workers=a.workers, **extra,
                      **({} if a.magnitude is None else {"perturbation": PerturbationConfig(magnitude=a.magnitude)}))
@@ -123,6 +126,7 @@ def main() -> None:
     result = {"policy": a.policy, "method": method, "condition": a.condition, "seed": a.seed,
               "magnitude_m": cfg.perturbation.magnitude, "summary": summarize(eps), "episodes": eps}
     tag = "" if a.magnitude is None else f"-m{round(a.magnitude * 100)}cm"
+    tag += "" if a.bc_only or a.density == "density-pick-and-drop" else f"-{a.density}"
     out = Path(f"benchmarks/results/failures-{a.policy}-{method}-{a.condition}-seed{a.seed}{tag}.json")
     write_json(out, result)
     print(out)

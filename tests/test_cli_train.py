@@ -59,6 +59,23 @@ def test_policies_act_in_the_env(runs):
             assert isinstance(policy, BCAgent)
 
 
+def test_three_phase_density_trains_and_acts(runs, tiny_demos, tmp_path):
+    enc, bc, _ = runs
+    den = tmp_path / "den3"
+    assert main(["train", "density", "--data", str(tiny_demos), "--encoder", str(enc), "--out", str(den),
+                 "--steps", "4", "--eval-every", "2", "--batch-size", "16", "--phases", "3"]) == 0
+    assert json.loads((den / "config.json").read_text())["model"]["phases"] == 3
+    policy = b2m.load_policy(bc, encoder=enc, density=den)
+    assert policy.density.cfg.phases == 3
+    env = make_env("pick-and-drop")
+    obs, _ = env.reset(seed=0)
+    policy.reset(obs)
+    for _ in range(3):
+        action, info = policy.act(obs)
+        assert env.action_space.contains(action) and np.isfinite(info["log_rho"])
+        obs, *_ = env.step(action)
+
+
 def test_resume_continues_to_more_steps(runs, tiny_demos, tmp_path):
     out = tmp_path / "bc"
     args = ["train", "policy", "--data", str(tiny_demos), "--out", str(out), "--eval-every", "5", "--batch-size", "8"]

@@ -64,6 +64,39 @@ def _toy_density(seed=0):
     return net, mix
 
 
+def test_gripper_context_tells_approach_from_release():
+    from b2m.models.density import gripper_context
+
+    closed = np.array([0, 0, 1, 1, 0, 0, 1, 0], bool)
+    ever = np.maximum.accumulate(closed)
+    assert gripper_context(closed, ever, 2).tolist() == [0, 0, 1, 1, 0, 0, 1, 0]
+    assert gripper_context(closed, ever, 3).tolist() == [0, 0, 1, 1, 2, 2, 1, 2]
+    eps = _flat_episodes([4, 4], np.random.default_rng(0))
+    eps.gripper[:, 0] = torch.from_numpy(closed.astype(np.float32))
+    assert eps.ever_closed().tolist() == [False, False, True, True, False, False, True, True]  # per episode
+
+
+def test_three_phase_recovery_tracks_the_release():
+    from b2m.recovery import Recovery
+
+    torch.manual_seed(0)
+    rec = Recovery(Encoder(EncoderConfig(image_size=32)), DensityNet(DensityConfig(image_size=32, phases=3)),
+                   RecoveryConfig(eta=0.01), GateConfig(eps=0.0))
+    img = _images(1, 32)[0].numpy()
+    obs = lambda g: {"image": img, "gripper": np.array([g], np.float32)}  # noqa: E731
+    rec.reset(obs(0.0))
+    want = {c: float(rec.density.log_prob(rec.mixture(c), rec.encoder.encode(img[None]))[0]) for c in range(3)}
+    assert len({round(v, 6) for v in want.values()}) == 3  # three different mixtures
+    got = [rec.assess(obs(g))["log_rho"] for g in (0.0, 1.0, 0.0, 1.0)]
+    assert got == pytest.approx([want[0], want[1], want[2], want[1]], abs=1e-5)
+    rec.reset(obs(0.0))  # a new episode starts before any close again
+    assert rec.assess(obs(0.0))["log_rho"] == pytest.approx(want[0], abs=1e-5)
+    rec.reset(obs(0.0), ever_closed=True)  # a probe that starts after the release
+    assert rec.assess(obs(0.0))["log_rho"] == pytest.approx(want[2], abs=1e-5)
+    with pytest.raises(ValueError, match="phases must be 2"):
+        DensityConfig(phases=4)
+
+
 def test_autograd_gradient_matches_finite_differences():
     net, mix = _toy_density()
     z = torch.tensor([0.05, -0.02, 0.03], dtype=torch.float64, requires_grad=True)
@@ -220,6 +253,14 @@ def test_encoder_learns_equivariance_on_dots():
         loss.backward()
         opt.step()
     assert residual() < 0.25 * before
+
+
+def _flat_episodes(lengths, rng):
+    n = sum(lengths)
+    return FlatEpisodes(names=[f"ep{i}" for i in range(len(lengths))],
+                        images=torch.zeros((n, 8, 8, 3), dtype=torch.uint8), gripper=torch.zeros((n, 1)),
+                        actions=torch.from_numpy(rng.normal(0, 0.02, (n, 4))).float(), ee_pos=np.zeros((n, 3)),
+                        starts=np.concatenate([[0], np.cumsum(lengths)[:-1]]), lengths=np.array(lengths))
 
 
 def test_checkpoint_round_trip(tmp_path):

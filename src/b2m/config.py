@@ -274,6 +274,9 @@ class TrainDensityConfig:
     """Weight of the o_0 reconstruction loss; 0 drops the decoder."""
     var_floor: float = 1e-3
     """Floor on each component variance (normalised latent units)."""
+    phases: int = 2
+    """Gripper contexts of the density: 2 = open / closed (the paper's); 3 = open before the first close / closed /
+    open after a release (b2m's variant: the frames after a release no longer count for the open gripper's approach)."""
     calibration_quantile: float = 0.05
     """eps is calibrated as this quantile of log rho over held-out demonstration latents."""
     eval_every: int = 250
@@ -301,6 +304,8 @@ class TrainDensityConfig:
             raise ValueError(f"--calibration-quantile must be in (0, 1), got {self.calibration_quantile}")
         if not self.var_floor > 0:
             raise ValueError(f"--var-floor must be > 0, got {self.var_floor}")
+        if self.phases not in (2, 3):
+            raise ValueError(f"--phases must be 2 (open / closed) or 3 (open before / closed / open after), got {self.phases}")
 
 
 @dataclass(frozen=True)

@@ -48,6 +48,14 @@ class FlatEpisodes:
         """(N,) flat index of the first step of every step's episode."""
         return self.starts[self.episode_of]
 
+    def ever_closed(self) -> np.ndarray:
+        """(N,) whether the gripper was closed at this step or any earlier one of its episode."""
+        closed = self.gripper[:, 0].numpy() >= 0.5
+        out = np.zeros(len(closed), bool)
+        for s, n in zip(self.starts, self.lengths):
+            out[s:s + n] = np.maximum.accumulate(closed[s:s + n])
+        return out
+
     def to_float(self, idx) -> torch.Tensor:
         """Images at ``idx`` as (B, 3, H, W) float in [0, 1], channels_last."""
         x = self.images[idx].permute(0, 3, 1, 2).float().div_(255.0)  # (B, 3, H, W)

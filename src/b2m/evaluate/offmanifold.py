@@ -25,6 +25,7 @@ class ProbeState:
     closed: bool
     offset: np.ndarray  # displacement applied (zeros for in-distribution)
     path_distance: float = 0.0  # from the tip to the nearest point of its episode's whole demonstrated path (m)
+    ever_closed: bool = False  # the gripper closed at this step or before it in the demonstration
 
 
 def sample_probe_states(ds: Dataset, n: int, rng: np.random.Generator, lo: float = 0.05, hi: float = 0.15,
@@ -36,6 +37,7 @@ def sample_probe_states(ds: Dataset, n: int, rng: np.random.Generator, lo: float
         ep = eps[rng.integers(len(eps))]
         t = int(rng.integers(len(ep)))
         closed = bool(ep.gripper[t, 0] >= 0.5)
+        ever = bool((ep.gripper[: t + 1, 0] >= 0.5).any())
         if open_only and closed:
             continue
         ee, obj = ep.ee_pos[t].astype(float), ep.object_pos[t].astype(float)
@@ -52,8 +54,8 @@ def sample_probe_states(ds: Dataset, n: int, rng: np.random.Generator, lo: float
         carried = closed and np.linalg.norm(obj[:2] - ee[:2]) < 0.02 and obj[2] > scene.OBJECT_HALF_HEIGHT + 0.005
         obj_displaced = obj + d if carried else obj
         path = float(np.linalg.norm(ep.ee_pos - target, axis=1).min())
-        pairs.append((ProbeState(seed, ee, obj, closed, np.zeros(3)),
-                      ProbeState(seed, target, obj_displaced, closed, d, path)))
+        pairs.append((ProbeState(seed, ee, obj, closed, np.zeros(3), 0.0, ever),
+                      ProbeState(seed, target, obj_displaced, closed, d, path, ever)))
     return pairs
 
 
@@ -89,7 +91,7 @@ def ood_auroc(recovery: Recovery, ds: Dataset, n: int = 200, seed: int = 0, off_
     for a, b in pairs:
         for key, st in (("in", a), ("out", b)):
             first, obs, _ = _place(env, st)
-            recovery.reset(first)
+            recovery.reset(first, ever_closed=st.ever_closed)
             scores[key].append(recovery.assess(obs)["log_rho"])
     env.close()
     # A state displaced off one demonstrated step can land on a later part of the same path,
@@ -115,7 +117,7 @@ def recovery_alone(recovery: Recovery, ds: Dataset, n: int = 100, steps: int = 3
     d0, d1, flags = [], [], 0
     for _, st in sample_probe_states(ds, n, rng):
         first, obs, info = _place(env, st)
-        recovery.reset(first)
+        recovery.reset(first, ever_closed=st.ever_closed)
         d0.append(np.linalg.norm(manifold - info["ee_pos"], axis=1).min())
         for _ in range(steps):
             pinfo = recovery.assess(obs)

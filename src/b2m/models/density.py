@@ -2,14 +2,18 @@
 
 Its trunk sees only o_0, the episode's first image (which shows where the object is),
 never the current image: conditioning on the current image would let the density read the
-gripper's position off the image and collapse. g is the gripper state (0 open, 1 closed).
-An auxiliary decoder reconstructs o_0 from the trunk's feature map, which steadies training.
+gripper's position off the image and collapse. g is the gripper state (0 open, 1 closed);
+with ``phases = 3`` (b2m's variant) it also tells the open gripper before the first close
+(0) from the open gripper after a release (2), whose demonstrated positions differ: the
+frames after a pick-and-drop release sit over the bin, where an open gripper that was
+never closed has no business. An auxiliary decoder reconstructs o_0 from the trunk's feature map, which steadies training.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from torch import nn
 from torch import distributions as D
@@ -36,6 +40,23 @@ class DensityConfig:
     """Lower bound on each component variance, in normalised latent units."""
     decoder: bool = True
     """Build the auxiliary deconvolution decoder of o_0."""
+    phases: int = 2
+    """Gripper contexts: 2 = the gripper state (the paper's); 3 = open before the first close, closed, open after."""
+
+    def __post_init__(self) -> None:
+        if self.phases not in (2, 3):
+            raise ValueError(f"phases must be 2 (gripper state) or 3 (open before / closed / open after), got {self.phases}")
+
+
+def gripper_context(closed, ever_closed, phases: int) -> np.ndarray:
+    """The density's context of steps with gripper ``closed`` (bool or array) after ``ever_closed`` so far.
+
+    phases 2: 1 closed, 0 open. phases 3: 1 closed, 0 open and never closed yet, 2 open after a close.
+    """
+    closed = np.asarray(closed, bool)
+    if phases == 2:
+        return closed.astype(np.int64)
+    return np.where(closed, 1, np.where(np.asarray(ever_closed, bool), 2, 0)).astype(np.int64)
 
 
 class DensityNet(nn.Module):
@@ -45,7 +66,7 @@ class DensityNet(nn.Module):
         self.trunk = conv_trunk(cfg.image_size, cfg.channels, cfg.last_channels)
         s = trunk_out_size(cfg.image_size)
         self.fc1 = nn.Linear(cfg.last_channels * s * s, cfg.hidden)
-        self.fc2 = nn.Linear(cfg.hidden + 1, cfg.hidden)
+        self.fc2 = nn.Linear(cfg.hidden + cfg.phases - 1, cfg.hidden)
         n, d = cfg.n_components, cfg.latent_dim
         self.mean_head = nn.Linear(cfg.hidden, n * d)
         self.var_head = nn.Linear(cfg.hidden, n * d)
@@ -70,6 +91,12 @@ class DensityNet(nn.Module):
     def features(self, o0: torch.Tensor) -> torch.Tensor:
         return self.trunk(o0 - 0.5)  # (B, C, s, s)
 
+    def context_features(self, g: torch.Tensor) -> torch.Tensor:
+        """(B,) gripper contexts -> (B, phases - 1): g itself for 2 phases, indicators of contexts 1 and 2 for 3."""
+        if self.cfg.phases == 2:
+            return g.float().unsqueeze(1)
+        return F.one_hot(g.long(), self.cfg.phases)[:, 1:].float()
+
     def mixture_params(self, fmap: torch.Tensor, g: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         with fp32_head():
             return self._mixture_params(fmap.to(self.fc1.weight.dtype), g)  # back from bf16
@@ -78,14 +105,14 @@ class DensityNet(nn.Module):
         B = fmap.shape[0]
         n, d = self.cfg.n_components, self.cfg.latent_dim
         h = F.relu(self.fc1(torch.flatten(fmap, 1)))
-        h = F.relu(self.fc2(torch.cat([h, g.float().view(B, 1)], 1)))
+        h = F.relu(self.fc2(torch.cat([h, self.context_features(g.view(B))], 1)))
         means = self.mean_head(h).view(B, n, d)
         # The authors' parametrisation: a variance (not a std) of ELU + 1 + 1e-5, plus a floor.
         var = (F.elu(self.var_head(h)) + 1 + 1e-5).clamp_min(self.cfg.var_floor).view(B, n, d)
         return means, var, self.logit_head(h)
 
     def forward(self, o0: torch.Tensor, g: torch.Tensor, repeat: int = 1) -> tuple[D.MixtureSameFamily, torch.Tensor | None]:
-        """o0: (B, 3, H, W) in [0, 1]; g: (B * repeat,). Returns (mixture over normalised z, recon of o0).
+        """o0: (B, 3, H, W) in [0, 1]; g: (B * repeat,) gripper contexts. Returns (mixture over normalised z, recon of o0).
 
         With ``repeat`` > 1 each o_0 conditions ``repeat`` consecutive entries of g (and of
         the z later scored), so the trunk runs once per distinct first image.

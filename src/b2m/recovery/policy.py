@@ -14,7 +14,7 @@ import torch
 from b2m.envs import MAX_STEP
 from b2m.models.checkpoint import RunError, load_model, read_run_config
 from b2m.models.common import as_image_batch
-from b2m.models.density import DensityNet, make_mixture
+from b2m.models.density import DensityNet, gripper_context, make_mixture
 from b2m.models.encoder import Encoder
 from b2m.models.policy import BCPolicy
 
@@ -172,25 +172,33 @@ class Recovery:
         self.action_low = np.asarray(action_low, np.float32).reshape(4)
         self.action_high = np.asarray(action_high, np.float32).reshape(4)
         self._cache: dict[int, tuple[torch.Tensor, ...]] | None = None
+        self._ever_closed = False
 
     @property
     def image_size(self) -> int:
         return self.encoder.cfg.image_size
 
     @torch.no_grad()
-    def reset(self, first_obs: dict[str, Any]) -> None:
-        """Cache the mixture for o_0 = ``first_obs['image']``, for both gripper states."""
+    def reset(self, first_obs: dict[str, Any], ever_closed: bool = False) -> None:
+        """Cache the mixture for o_0 = ``first_obs['image']``, for every gripper context.
+
+        ``ever_closed``: the gripper has already closed in this episode (for probes that start
+        mid-episode; only a 3-phase density reads it)."""
         _check_obs(first_obs)
         o0 = as_image_batch(first_obs["image"], self.image_size)
         fmap = self.density.features(o0)
-        self._cache = {g: self.density.mixture_params(fmap, torch.tensor([float(g)])) for g in (0, 1)}
+        self._cache = {g: self.density.mixture_params(fmap, torch.tensor([float(g)]))
+                       for g in range(self.density.cfg.phases)}
+        self._ever_closed = bool(ever_closed)  # for a 3-phase density: has this episode's gripper closed yet?
 
     def require_reset(self) -> None:
         if self._cache is None:
             raise RuntimeError("call reset(first_obs) at the start of every episode before act()")
 
     def mixture(self, gripper: int, batch: int = 1):
-        """rho(. | o_0, g) of the last reset, as a MixtureSameFamily over ``batch`` latents."""
+        """rho(. | o_0, g) of the last reset, as a MixtureSameFamily over ``batch`` latents.
+
+        ``gripper`` is the density's context: 0 open, 1 closed (and 2 open after a close, for a 3-phase density)."""
         self.require_reset()
         return make_mixture(*[t.expand(batch, *t.shape[1:]) for t in self._cache[int(gripper)]])
 
@@ -198,7 +206,9 @@ class Recovery:
         """z = E(s), log rho, rho_bar and pi_R at ``obs``; ``x`` is its image batch if already made."""
         self.require_reset()
         _check_obs(obs)
-        mix = self.mixture(int(float(np.asarray(obs["gripper"]).reshape(-1)[0]) >= 0.5))
+        closed = float(np.asarray(obs["gripper"]).reshape(-1)[0]) >= 0.5
+        self._ever_closed = self._ever_closed or closed  # assess runs once per step of the episode
+        mix = self.mixture(int(gripper_context(closed, self._ever_closed, self.density.cfg.phases)))
         x = as_image_batch(obs["image"], self.image_size) if x is None else x
         with torch.no_grad():
             z = self.encoder(x)[0]

@@ -17,20 +17,26 @@ from b2m.config import TrainDensityConfig, to_json_dict
 from b2m.data import Dataset
 from b2m.data.arrays import FlatEpisodes
 from b2m.models.checkpoint import load_model
-from b2m.models.density import DensityConfig, DensityNet, density_loss
+from b2m.models.density import DensityConfig, DensityNet, density_loss, gripper_context
 from b2m.recovery.policy import file_digest
 from b2m.train.common import Loop, fit, start_run, write_calibration
 from b2m.train.encoder import encode_all
+
+
+def contexts(eps: FlatEpisodes, phases: int) -> torch.Tensor:
+    """(N,) the density's gripper context of every step (see :func:`gripper_context`)."""
+    return torch.from_numpy(gripper_context(eps.gripper[:, 0].numpy() >= 0.5, eps.ever_closed(), phases))
 
 
 @torch.no_grad()
 def log_rho(net: DensityNet, eps: FlatEpisodes, z: torch.Tensor, chunk: int = 512) -> np.ndarray:
     """log rho(z_t | o_0 of t's episode, g_t) for every step."""
     first = torch.as_tensor(eps.first_index)
+    g = contexts(eps, net.cfg.phases)
     out = []
     for s in range(0, len(z), chunk):
         sl = slice(s, s + chunk)
-        mix, _ = net(eps.to_float(first[sl]), eps.gripper[sl, 0])
+        mix, _ = net(eps.to_float(first[sl]), g[sl])
         out.append(net.log_prob(mix, z[sl]))
     return torch.cat(out).numpy()
 
@@ -61,10 +67,10 @@ def run(cfg: TrainDensityConfig) -> dict[str, Any]:
     train, valid, size, task = split.train, split.valid, split.image_size, split.task
     z_train, z_valid = encode_all(encoder, train), encode_all(encoder, valid)  # E is frozen
     net = DensityNet(DensityConfig(image_size=size, n_components=cfg.n_components, decoder=cfg.recon_weight > 0,
-                                   var_floor=cfg.var_floor))
+                                   var_floor=cfg.var_floor, phases=cfg.phases))
     net.set_normalizer(z_train)
     net = net.to(memory_format=torch.channels_last)
-    first = torch.as_tensor(train.first_index)
+    g_train = contexts(train, cfg.phases)
 
     n_ep = max(1, cfg.batch_size // cfg.steps_per_episode)
 
@@ -73,7 +79,7 @@ def run(cfg: TrainDensityConfig) -> dict[str, Any]:
         e = rng.integers(0, len(train.lengths), n_ep)
         t = (rng.random((n_ep, cfg.steps_per_episode)) * train.lengths[e, None]).astype(int)
         k = (train.starts[e, None] + t).reshape(-1)
-        return train.to_float(train.starts[e]), train.gripper[k, 0], z_train[k]
+        return train.to_float(train.starts[e]), g_train[k], z_train[k]
 
     def loss(b):
         o0, g, z = b
