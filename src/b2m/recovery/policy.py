@@ -172,6 +172,7 @@ class Recovery:
         self.action_low = np.asarray(action_low, np.float32).reshape(4)
         self.action_high = np.asarray(action_high, np.float32).reshape(4)
         self._cache: dict[int, tuple[torch.Tensor, ...]] | None = None
+        self._mix1: dict[int, Any] = {}
         self._ever_closed = False
 
     @property
@@ -189,6 +190,8 @@ class Recovery:
         fmap = self.density.features(o0)
         self._cache = {g: self.density.mixture_params(fmap, torch.tensor([float(g)]))
                        for g in range(self.density.cfg.phases)}
+        # act() scores one latent per step: build those mixtures once (0.1-0.2 ms a step otherwise)
+        self._mix1 = {g: make_mixture(*p) for g, p in self._cache.items()}
         self._ever_closed = bool(ever_closed)  # for a 3-phase density: has this episode's gripper closed yet?
 
     def require_reset(self) -> None:
@@ -200,6 +203,8 @@ class Recovery:
 
         ``gripper`` is the density's context: 0 open, 1 closed (and 2 open after a close, for a 3-phase density)."""
         self.require_reset()
+        if batch == 1:
+            return self._mix1[int(gripper)]
         return make_mixture(*[t.expand(batch, *t.shape[1:]) for t in self._cache[int(gripper)]])
 
     def assess(self, obs: dict[str, Any], x: torch.Tensor | None = None) -> dict[str, Any]:
