@@ -93,6 +93,8 @@ def test_three_phase_recovery_tracks_the_release():
     assert rec.assess(obs(0.0))["log_rho"] == pytest.approx(want[0], abs=1e-5)
     rec.reset(obs(0.0), ever_closed=True)  # a probe that starts after the release
     assert rec.assess(obs(0.0))["log_rho"] == pytest.approx(want[2], abs=1e-5)
+    with pytest.raises(ValueError, match=r"knows \[0, 1, 2\]"):
+        rec.mixture(3)
     with pytest.raises(ValueError, match="phases must be 2"):
         DensityConfig(phases=4)
 

@@ -203,6 +203,9 @@ class Recovery:
 
         ``gripper`` is the density's context: 0 open, 1 closed (and 2 open after a close, for a 3-phase density)."""
         self.require_reset()
+        if int(gripper) not in self._cache:
+            raise ValueError(f"gripper context {gripper!r}: this density knows {sorted(self._cache)} "
+                             "(0 open, 1 closed, 2 open after a close for a 3-phase density)")
         if batch == 1:
             return self._mix1[int(gripper)]
         return make_mixture(*[t.expand(batch, *t.shape[1:]) for t in self._cache[int(gripper)]])
