@@ -261,3 +261,24 @@ def test_score_refuses_data_of_another_image_size(runs, tmp_path, capsys):
     assert main(["score", "--data", str(tmp_path / "big.hdf5"), "--encoder", str(enc), "--density", str(den),
                  "--out", str(tmp_path / "s")]) == 2
     assert "96 px images" in capsys.readouterr().err
+
+
+def test_off_manifold_probes(runs, tiny_demos):
+    from b2m.data import open_dataset
+    from b2m.evaluate.offmanifold import ood_auroc, recovery_alone, sample_probe_states
+
+    enc, _, den = runs
+    rec = b2m.load_recovery(enc, den)
+    with open_dataset(tiny_demos) as ds:
+        pairs = sample_probe_states(ds, 12, np.random.default_rng(0))
+        for a, b in pairs:
+            assert a.seed == b.seed and a.closed == b.closed and a.ever_closed == b.ever_closed
+            assert 0.05 - 1e-9 <= np.linalg.norm(b.ee_pos - a.ee_pos) <= 0.15 + 1e-9
+            assert np.allclose(b.offset, b.ee_pos - a.ee_pos) and not a.offset.any()
+            assert a.ever_closed or not a.closed
+        opened = sample_probe_states(ds, 6, np.random.default_rng(0), open_only=True)
+        assert len(opened) == 6 and not any(a.closed for a, _ in opened)
+        ood = ood_auroc(rec, ds, n=4, open_only=True)
+        assert 0.0 <= ood["auroc"] <= 1.0 and ood["pairs"] == 4
+        alone = recovery_alone(rec, ds, n=2, steps=3)
+        assert 0.0 <= alone["success_rate"] <= 1.0 and alone["starts"] == 2

@@ -79,15 +79,17 @@ def auroc(pos: np.ndarray, neg: np.ndarray) -> float:
     return float((ranks[: len(pos)].sum() - len(pos) * (len(pos) + 1) / 2) / (len(pos) * len(neg)))
 
 
-def ood_auroc(recovery: Recovery, ds: Dataset, n: int = 200, seed: int = 0, off_path: float = 0.05) -> dict[str, Any]:
+def ood_auroc(recovery: Recovery, ds: Dataset, n: int = 200, seed: int = 0, off_path: float = 0.05,
+              open_only: bool = False) -> dict[str, Any]:
     """AUROC of log rho, demonstrated states against the same states displaced 5-15 cm.
 
     Also reported over the displaced states at least ``off_path`` from their episode's whole path.
+    ``open_only``: probe open-gripper states only (the kind a perturbation produces).
     """
     env = make_env(ds.task, **ds.env_kwargs)
     rng = np.random.default_rng(seed)
     scores: dict[str, list[float]] = {"in": [], "out": []}
-    pairs = sample_probe_states(ds, n, rng)
+    pairs = sample_probe_states(ds, n, rng, open_only=open_only)
     for a, b in pairs:
         for key, st in (("in", a), ("out", b)):
             first, obs, _ = _place(env, st)
@@ -109,13 +111,13 @@ def manifold_points(ds: Dataset) -> np.ndarray:
 
 
 def recovery_alone(recovery: Recovery, ds: Dataset, n: int = 100, steps: int = 30, radius: float = 0.02,
-                   seed: int = 0) -> dict[str, Any]:
+                   seed: int = 0, open_only: bool = False) -> dict[str, Any]:
     """Follow pi_R alone for ``steps`` steps from displaced states; success = within ``radius`` of the manifold."""
     env = make_env(ds.task, **ds.env_kwargs)
     manifold = manifold_points(ds)
     rng = np.random.default_rng(seed)
     d0, d1, flags = [], [], 0
-    for _, st in sample_probe_states(ds, n, rng):
+    for _, st in sample_probe_states(ds, n, rng, open_only=open_only):
         first, obs, info = _place(env, st)
         recovery.reset(first, ever_closed=st.ever_closed)
         d0.append(np.linalg.norm(manifold - info["ee_pos"], axis=1).min())

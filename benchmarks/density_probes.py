@@ -1,0 +1,57 @@
+"""Which offline probe of a density run predicts its rescue rate under perturbation?
+
+    python benchmarks/density_probes.py --results results \
+        --densities runs/density-pick-and-drop seeds/density-s1 seeds/density-s2 \
+                    runs/density-pick-and-drop-short runs/density-pick-and-drop-phases3 \
+        --evals evals/<the tables' perturbed BC+R cell>.json seeds/eval-bcr-density-s1-perturbed.json ...
+
+For each density run (paths under ``--results``, all on ``<results>/runs/encoder``) it measures,
+without any rollout of the policy: the valid NLL of its training, the OOD AUROC of log rho and
+recovery alone (the method benchmark's probes: ``--probes`` displaced held-out demonstration
+states, seed 0), and the same two restricted to open-gripper states, the ones a perturbation
+produces. ``--evals`` pairs each density with an existing `b2m eval` JSON of BC+R under
+`perturbed` (same order), whose drop rate is printed beside the probes.
+Writes ``benchmarks/results/density-probes.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from b2m.data import open_dataset
+from b2m.evaluate.offmanifold import ood_auroc, recovery_alone
+from b2m.models.checkpoint import write_json
+from b2m.recovery import load_recovery
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--results", type=Path, default=Path("results"))
+    p.add_argument("--task", default="pick-and-drop")
+    p.add_argument("--densities", nargs="+", required=True, help="density run folders, relative to --results")
+    p.add_argument("--evals", nargs="*", default=[], help="perturbed BC+R eval JSONs, relative to --results")
+    p.add_argument("--probes", type=int, default=100)
+    a = p.parse_args()
+
+    rows = []
+    with open_dataset(a.results / "data" / f"{a.task}.hdf5") as ds:
+        for k, d in enumerate(a.densities):
+            rec = load_recovery(a.results / "runs" / "encoder", a.results / d)
+            m = json.loads((a.results / d / "metrics.json").read_text())
+            row = {"density": d, "valid_nll": m["best_valid"], "best_step": m["best_step"],
+                   "auroc": ood_auroc(rec, ds, n=2 * a.probes)["auroc"],
+                   "recovery_alone": recovery_alone(rec, ds, n=a.probes)["success_rate"],
+                   "auroc_open": ood_auroc(rec, ds, n=2 * a.probes, open_only=True)["auroc"],
+                   "recovery_alone_open": recovery_alone(rec, ds, n=a.probes, open_only=True)["success_rate"]}
+            if k < len(a.evals):
+                ev = json.loads((a.results / a.evals[k]).read_text())
+                row["eval"], row["perturbed_drop"] = a.evals[k], ev["rates"]["drop"]["rate"]
+            rows.append(row)
+            print(" ".join(f"{key} {v:.3f}" if isinstance(v, float) else f"{key} {v}" for key, v in row.items()), flush=True)
+    write_json(Path("benchmarks/results/density-probes.json"), {"task": a.task, "probes": a.probes, "rows": rows})
+
+
+if __name__ == "__main__":
+    main()
