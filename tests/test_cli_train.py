@@ -282,3 +282,37 @@ def test_off_manifold_probes(runs, tiny_demos):
         assert 0.0 <= ood["auroc"] <= 1.0 and ood["pairs"] == 4
         alone = recovery_alone(rec, ds, n=2, steps=3)
         assert 0.0 <= alone["success_rate"] <= 1.0 and alone["starts"] == 2
+
+
+def test_density_ensemble_command(runs, tiny_demos, tmp_path, capsys):
+    enc, bc, den = runs
+    other, ens = tmp_path / "den-s1", tmp_path / "ens"
+    assert main(["train", "density", "--data", str(tiny_demos), "--encoder", str(enc), "--out", str(other),
+                 "--steps", "4", "--eval-every", "2", "--batch-size", "16", "--seed", "1"]) == 0
+    assert main(["ensemble", "--members", str(den), str(other), "--data", str(tiny_demos), "--encoder", str(enc),
+                 "--out", str(ens)]) == 0
+    cfg = json.loads((ens / "config.json").read_text())
+    assert cfg["kind"] == "density" and cfg["arch"] == "density-ensemble" and cfg["model"]["members"] == 2
+    assert np.isfinite(cfg["calibration"]["eps_log"]) and (ens / "metrics.json").stat().st_size > 0
+    policy = b2m.load_policy(bc, encoder=enc, density=ens)  # an ensemble run is a density run
+    env = make_env("pick-and-drop")
+    obs, _ = env.reset(seed=0)
+    policy.reset(obs)
+    action, info = policy.act(obs)
+    assert env.action_space.contains(action) and np.isfinite(info["log_rho"])
+    # refusals, each before anything is written
+    wide = tmp_path / "den-wide"
+    assert main(["train", "density", "--data", str(tiny_demos), "--encoder", str(enc), "--out", str(wide),
+                 "--steps", "2", "--eval-every", "2", "--batch-size", "16", "--n-components", "3"]) == 0
+    capsys.readouterr()
+    assert main(["ensemble", "--members", str(den), str(wide), "--data", str(tiny_demos), "--encoder", str(enc),
+                 "--out", str(tmp_path / "bad")]) == 2
+    assert "differ in n_components" in capsys.readouterr().err and not (tmp_path / "bad").exists()
+    assert main(["ensemble", "--members", str(den), str(ens), "--data", str(tiny_demos), "--encoder", str(enc),
+                 "--out", str(tmp_path / "bad")]) == 2
+    assert "already an ensemble" in capsys.readouterr().err
+    assert main(["ensemble", "--members", str(den), str(other), "--data", str(tiny_demos), "--encoder", str(enc),
+                 "--out", str(ens)]) == 2
+    assert "exists" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["ensemble", "--members", str(den), "--data", str(tiny_demos), "--encoder", str(enc), "--out", str(tmp_path / "one")])

@@ -99,6 +99,25 @@ def test_three_phase_recovery_tracks_the_release():
         DensityConfig(phases=4)
 
 
+def test_density_ensemble_is_the_mean_of_its_members():
+    from b2m.models.density import DensityEnsemble, DensityEnsembleConfig
+
+    torch.manual_seed(0)
+    members = [DensityNet(DensityConfig(image_size=32, decoder=False)).double() for _ in range(2)]
+    for k, m in enumerate(members):  # different latent normalisers, as two runs would have
+        m.set_normalizer(torch.randn(50, 3, dtype=torch.float64) * (0.05 + 0.05 * k) + 0.1 * k)
+    ens = DensityEnsemble(DensityEnsembleConfig(image_size=32, decoder=False, members=2)).double()
+    for slot, m in zip(ens.members, members):
+        slot.load_state_dict(m.state_dict())
+    x = as_image_batch(_images(1, 32), 32).double().repeat(4, 1, 1, 1)
+    g = torch.tensor([0.0, 1.0, 0.0, 1.0], dtype=torch.float64)
+    z = torch.randn(4, 3, dtype=torch.float64) * 0.05
+    each = torch.stack([m.log_prob(m(x, g)[0], z) for m in members])  # (2, 4)
+    want = torch.logsumexp(each, 0) - np.log(2)
+    mix, recon = ens(x, g)
+    assert recon is None and torch.allclose(ens.log_prob(mix, z), want, atol=1e-9)
+
+
 def test_autograd_gradient_matches_finite_differences():
     net, mix = _toy_density()
     z = torch.tensor([0.05, -0.02, 0.03], dtype=torch.float64, requires_grad=True)

@@ -73,6 +73,7 @@ def _register_optional() -> None:
         ("train", "encoder"): ("TrainEncoderConfig", "b2m.train.encoder", "run"),
         ("train", "policy"): ("TrainPolicyConfig", "b2m.train.policy", "run"),
         ("train", "density"): ("TrainDensityConfig", "b2m.train.density", "run"),
+        ("ensemble",): ("EnsembleDensityConfig", "b2m.train.density", "run_ensemble"),
         ("diagnose", "encoder"): ("DiagnoseEncoderConfig", "b2m.train.diagnostics", "run_diagnose"),
         ("collect", "rollouts"): ("CollectRolloutsConfig", "b2m.evaluate.harvest", "run"),
         ("eval",): ("EvalConfig", "b2m.evaluate.cli", "run"),

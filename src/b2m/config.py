@@ -309,6 +309,32 @@ class TrainDensityConfig:
 
 
 @dataclass(frozen=True)
+class EnsembleDensityConfig:
+    """Average density runs (seeds, say) into one density run: rho = (1/K) sum_k rho_k."""
+
+    members: tuple[Path, ...] = ()
+    """Density run folders (from `b2m train density`) of one architecture, all fitted to the latents of --encoder."""
+    data: Path = Path("data/pick-and-drop.hdf5")
+    """The demonstrations they were fitted to: their held-out episodes calibrate eps for the ensemble."""
+    encoder: Path = Path("runs/encoder")
+    """Run folder of the encoder the members were fitted with."""
+    out: Path = Path("runs/density-ensemble")
+    """Run folder of the ensemble (a density run: pass it to `b2m eval --density`)."""
+    calibration_quantile: float = 0.05
+    """eps is calibrated as this quantile of the ensemble's log rho over held-out demonstration latents."""
+    overwrite: bool = False
+    """Replace an existing run in `out`."""
+
+    def __post_init__(self) -> None:
+        if len(self.members) < 2:
+            raise ValueError(f"--members needs at least 2 density run folders, got {len(self.members)}")
+        if len(set(map(str, self.members))) != len(self.members):
+            raise ValueError("--members lists a run folder twice; each member must be a different run")
+        if not 0 < self.calibration_quantile < 1:
+            raise ValueError(f"--calibration-quantile must be in (0, 1), got {self.calibration_quantile}")
+
+
+@dataclass(frozen=True)
 class DiagnoseEncoderConfig:
     """Measure a trained encoder: equivariance residual, latent error vs ground truth, latent map."""
 

@@ -14,7 +14,7 @@ from typing import Any
 import torch
 from safetensors.torch import load_file, save_file
 
-from b2m.models.density import DensityConfig, DensityNet
+from b2m.models.density import DensityConfig, DensityEnsemble, DensityEnsembleConfig, DensityNet
 from b2m.models.encoder import Encoder, EncoderConfig
 from b2m.models.policy import BCPolicy, PolicyConfig
 
@@ -23,6 +23,10 @@ MODEL_KINDS: dict[str, tuple[type[torch.nn.Module], type]] = {
     "encoder": (Encoder, EncoderConfig),
     "policy": (BCPolicy, PolicyConfig),
     "density": (DensityNet, DensityConfig),
+}
+# config.json "arch" -> another architecture of the same kind (read by the same consumers)
+MODEL_ARCHS: dict[str, tuple[type[torch.nn.Module], type]] = {
+    "density-ensemble": (DensityEnsemble, DensityEnsembleConfig),
 }
 
 
@@ -77,7 +81,7 @@ def load_model(run_dir: str | os.PathLike, kind: str) -> tuple[torch.nn.Module, 
     """Rebuild the model of a run folder from its JSON config and safetensors weights."""
     run_dir = Path(run_dir)
     cfg = read_run_config(run_dir, kind)
-    cls, cfg_cls = MODEL_KINDS[kind]
+    cls, cfg_cls = MODEL_ARCHS[cfg["arch"]] if cfg.get("arch") in MODEL_ARCHS else MODEL_KINDS[kind]
     names = {f.name for f in fields(cfg_cls)}
     model = cls(cfg_cls(**{k: v for k, v in cfg["model"].items() if k in names}))
     try:

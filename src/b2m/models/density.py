@@ -11,7 +11,8 @@ never closed has no business. An auxiliary decoder reconstructs o_0 from the tru
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, fields
 
 import numpy as np
 import torch
@@ -145,3 +146,53 @@ def density_loss(net: DensityNet, o0: torch.Tensor, g: torch.Tensor, z: torch.Te
     return nll + recon_weight * rec, {"nll": nll.item(), "recon": rec.item()}
 
 
+
+
+@dataclass(frozen=True)
+class DensityEnsembleConfig(DensityConfig):
+    members: int = 3
+    """Density runs averaged: rho = (1/K) sum_k rho_k, each of the architecture above."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.members < 1:
+            raise ValueError(f"an ensemble needs >= 1 member, got {self.members}")
+
+    def member(self) -> DensityConfig:
+        return DensityConfig(**{f.name: getattr(self, f.name) for f in fields(DensityConfig)})
+
+
+class DensityEnsemble(nn.Module):
+    """K density runs (seeds, say) as one: rho(z | o_0, g) = (1/K) sum_k rho_k(z | o_0, g).
+
+    The average of K mixtures of N Gaussians is one mixture of K * N, so the ensemble is a
+    drop-in ``DensityNet`` for :class:`b2m.recovery.Recovery`: its components are moved from
+    each member's normalised latent units into z's, and ``log_prob`` scores z directly.
+    Why: the rescue under perturbation moves by 4-17 points with the density's training seed
+    alone, and nothing offline tells the good seeds from the bad (see the README).
+    """
+
+    def __init__(self, cfg: DensityEnsembleConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.members = nn.ModuleList(DensityNet(cfg.member()) for _ in range(cfg.members))
+
+    def features(self, o0: torch.Tensor) -> list[torch.Tensor]:
+        return [m.features(o0) for m in self.members]  # K x (B, C, s, s)
+
+    def mixture_params(self, fmaps: list[torch.Tensor], g: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        means, var, logits = [], [], []
+        for m, fmap in zip(self.members, fmaps):
+            mu, v, lg = m.mixture_params(fmap, g)  # in m's units u = (z - z_mean) / z_scale
+            means.append(m.z_mean + m.z_scale * mu)
+            var.append(m.z_scale ** 2 * v)
+            logits.append(torch.log_softmax(lg, -1) - math.log(len(self.members)))  # weights 1/K each
+        return torch.cat(means, 1), torch.cat(var, 1), torch.cat(logits, 1)  # (B, K * N, d), ..., (B, K * N)
+
+    def forward(self, o0: torch.Tensor, g: torch.Tensor, repeat: int = 1) -> tuple[D.MixtureSameFamily, None]:
+        """As :meth:`DensityNet.forward`, without a reconstruction; the mixture is over z itself."""
+        fmaps = [f.repeat_interleave(repeat, 0) for f in self.features(o0)]
+        return make_mixture(*self.mixture_params(fmaps, g)), None
+
+    def log_prob(self, mix: D.MixtureSameFamily, z: torch.Tensor) -> torch.Tensor:
+        return mix.log_prob(z)

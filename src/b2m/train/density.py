@@ -7,19 +7,21 @@ the run's config.json under ``calibration``.
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
-from b2m.config import TrainDensityConfig, to_json_dict
-from b2m.data import Dataset
+from b2m.config import EnsembleDensityConfig, TrainDensityConfig, to_json_dict
+from b2m.data import Dataset, open_dataset
 from b2m.data.arrays import FlatEpisodes
-from b2m.models.checkpoint import load_model
-from b2m.models.density import DensityConfig, DensityNet, density_loss, gripper_context
+from b2m.models.checkpoint import RunError, load_model, save_model, write_json
+from b2m.models.density import (DensityConfig, DensityEnsemble, DensityEnsembleConfig, DensityNet, density_loss,
+                                gripper_context)
 from b2m.recovery.policy import file_digest
-from b2m.train.common import Loop, fit, start_run, write_calibration
+from b2m.train.common import Loop, fit, prepare_run_dir, set_threads, start_run, write_calibration
 from b2m.train.encoder import encode_all
 
 
@@ -103,3 +105,47 @@ def run(cfg: TrainDensityConfig) -> dict[str, Any]:
     print(f"density: best valid NLL {metrics['best_valid']:.3f} at step {metrics['best_step']}; "
           f"eps = {calib['eps_log']:.3f} (q = {cfg.calibration_quantile}), eta = {calib['eta'] * 100:.2f} cm/step")
     return {**metrics, "calibration": calib}
+
+
+def run_ensemble(cfg: EnsembleDensityConfig) -> dict[str, Any]:
+    """``b2m ensemble``: K density runs as one run folder, its eps calibrated afresh."""
+    set_threads()
+    digest = file_digest(Path(cfg.encoder) / "model.safetensors")
+    members, model_cfgs = [], []
+    for run in cfg.members:
+        net, mcfg = load_model(run, "density")
+        if isinstance(net, DensityEnsemble):
+            raise ValueError(f"{run}: is already an ensemble; list its members instead")
+        if mcfg.get("encoder_digest") not in (None, digest):
+            raise RunError(f"{run}: was fitted to the latents of another encoder than {cfg.encoder} "
+                           f"(it names {mcfg.get('encoder_run')}); pass that encoder, or retrain it")
+        members.append(net)
+        model_cfgs.append(asdict(net.cfg))  # with defaults filled in for runs older than a field
+    for run, m in zip(cfg.members[1:], model_cfgs[1:]):
+        diff = sorted(k for k in set(m) | set(model_cfgs[0]) if m.get(k) != model_cfgs[0].get(k))
+        if diff:
+            raise ValueError(f"{run} and {cfg.members[0]} differ in {', '.join(diff)}; "
+                             "an ensemble's members must share one architecture")
+    ens = DensityEnsemble(DensityEnsembleConfig(members=len(members), **asdict(members[0].cfg))).eval()
+    for slot, net in zip(ens.members, members):
+        slot.load_state_dict(net.state_dict())
+    encoder, _ = load_model(cfg.encoder, "encoder")
+    with open_dataset(cfg.data) as ds:
+        if ds.kind != "demos":
+            raise ValueError(f"{cfg.data}: is exploration data; pass the demonstrations the members were fitted to")
+        if ds.image_shape[0] != ens.cfg.image_size:
+            raise ValueError(f"{cfg.data}: {ds.image_shape[0]} px images, but the members expect {ens.cfg.image_size} px")
+        train, valid, task = FlatEpisodes.load(ds, ds.train), FlatEpisodes.load(ds, ds.valid), ds.task
+    prepare_run_dir(cfg.out, resume=False, overwrite=cfg.overwrite)
+    z_valid = encode_all(encoder, valid)
+    calib = calibrate(ens, valid, z_valid, train, cfg.calibration_quantile)
+    nll = -float(log_rho(ens, valid, z_valid).mean())
+    member_nll = [-float(log_rho(m, valid, z_valid).mean()) for m in members]
+    train_cfg = {**to_json_dict(cfg), "image_size": ens.cfg.image_size, "task": task}
+    save_model(cfg.out, "density", ens, train_cfg,
+               extra={"arch": "density-ensemble", "encoder_run": str(Path(cfg.encoder).resolve()),
+                      "encoder_digest": digest, "calibration": calib})
+    write_json(Path(cfg.out) / "metrics.json", {"valid_nll": nll, "member_valid_nll": member_nll})
+    print(f"density ensemble of {len(members)}: valid NLL {nll:.3f} (members {', '.join(f'{v:.3f}' for v in member_nll)}); "
+          f"eps = {calib['eps_log']:.3f} (q = {cfg.calibration_quantile})")
+    return {"valid_nll": nll, "member_valid_nll": member_nll, "calibration": calib}
