@@ -143,6 +143,18 @@ def test_capture_keeps_only_the_steps_the_policy_chose():
     assert steps["obs/image"].dtype == np.uint8 and steps["dones"][-1] and not steps["dones"][:-1].any()
 
 
+def test_recorded_trace_keeps_the_gripper_of_every_frame():
+    from dataclasses import replace
+
+    from b2m.evaluate.rollout import run_episode
+
+    cfg = EvalConfig(task="pick-and-drop", expert=True, condition="nominal", episodes=1, workers=1)
+    rec = run_episode(replace(cfg, record=1), 0, env=make_env("pick-and-drop"))
+    tr = rec["trace"]
+    assert len(tr["gripper"]) == len(rec["frames"]) == rec["length"]
+    assert set(tr["gripper"]) == {0.0, 1.0} and tr["gripper"][0] == 0.0  # the demonstrator grasps, then releases
+
+
 def test_collect_rollouts_appends_to_the_demonstrations(trained, tiny_demos, tiny_push, tmp_path):
     from b2m.data import open_dataset
 

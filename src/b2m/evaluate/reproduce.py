@@ -235,10 +235,11 @@ class Pipeline:
             with open_dataset(self.out / "data" / f"{task}.hdf5") as ds:
                 eps = run_episodes(ec, manifold_points(ds))
         if method == "BC":  # BC has no gate; score its frames with the same encoder and density
-            for ep in eps:
-                rec.reset({"image": ep["frames"][0], "gripper": np.zeros(1, np.float32)})
-                ep["trace"]["rho_bar"] = [rec.assess({"image": f, "gripper": np.zeros(1, np.float32)})["rho_bar"]
-                                          for f in ep["frames"]]
+            for ep in eps:  # frame by frame, with the gripper state BC had at each
+                grip = [np.array([g], np.float32) for g in ep["trace"]["gripper"]]
+                rec.reset({"image": ep["frames"][0], "gripper": grip[0]})
+                ep["trace"]["rho_bar"] = [rec.assess({"image": f, "gripper": g})["rho_bar"]
+                                          for f, g in zip(ep["frames"], grip)]
         return eps
 
     def report(self, results, figs, wall: float) -> None:

@@ -88,7 +88,7 @@ def run_episode(cfg: EvalConfig, i: int, agent=None, env=None, manifold: np.ndar
     else:
         agent.reset(obs)
     record = i < cfg.record
-    frames, trace = [], {"rho_bar": [], "dist": [], "perturbed": []}
+    frames, trace = [], {"rho_bar": [], "dist": [], "perturbed": [], "gripper": []}
     rho_bars, grasp = [], False
     t, done, push_disp = 0, False, None
     start_ee = info["ee_pos"].copy()
@@ -109,6 +109,7 @@ def run_episode(cfg: EvalConfig, i: int, agent=None, env=None, manifold: np.ndar
             frames.append(obs["image"])
             trace["rho_bar"].append(rho_bar)
             trace["perturbed"].append(forced is not None)
+            trace["gripper"].append(float(np.asarray(obs["gripper"]).reshape(-1)[0]))
             if manifold is not None:
                 trace["dist"].append(float(np.linalg.norm(manifold - info["ee_pos"], axis=1).min()))
         if on_step is not None:
