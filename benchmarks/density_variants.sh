@@ -7,7 +7,8 @@
 #            (the pick-and-drop seeds are those of `seed_variance.sh ... density`, in <results>/seeds/).
 # Runs that exist are reused. Then, for each evaluation seed (default: 0, the tables', and 1), `b2m eval`
 # of BC+R with each density: pick-and-drop nominal and perturbed with the BC and the shifted-action BC,
-# and push nominal; 100 episodes each, cached by file. Eval JSONs land in <results>/density-variants/.
+# and push nominal; and the ensemble again with `--blend tangent`. 100 episodes each, cached by file.
+# Eval JSONs land in <results>/density-variants/.
 set -euo pipefail
 R=${1:-results}; shift || true
 SEEDS=${*:-0 1}
@@ -26,11 +27,12 @@ for task in pick-and-drop push; do
       --data $R/data/$task.hdf5 --encoder $RUNS/encoder --out $RUNS/density-$task-ens3 --overwrite
 done
 train $R/data/pick-and-drop.hdf5 $RUNS/density-pick-and-drop-phases3 --phases 3
-cell() {  # seed, label, task, policy, density, condition
-  local s=$1 label=$2 task=$3 pol=$4 den=$5 c=$6 f=$OUT/s$1-$2-$5-$6.json
+cell() {  # seed, label, task, policy, density, condition[, blend]
+  local s=$1 label=$2 task=$3 pol=$4 den=$5 c=$6 blend=${7:-linear}
+  local f=$OUT/s$1-$2-$5-$6$([ $blend = linear ] || echo -$blend).json
   [ -f $f ] || $B eval --task $task --condition $c --policy $RUNS/$pol --encoder $RUNS/encoder \
-      --density $RUNS/$den --seed $s --out $f > /dev/null
-  show $f "seed $s $label $den $c:"
+      --density $RUNS/$den --blend $blend --seed $s --out $f > /dev/null
+  show $f "seed $s $label $den $c $blend:"
 }
 for s in $SEEDS; do
   for den in density-pick-and-drop density-pick-and-drop-phases3 density-pick-and-drop-ens3; do
@@ -40,4 +42,10 @@ for s in $SEEDS; do
     done
   done
   for den in density-push density-push-ens3; do cell $s push push bc-push $den nominal; done
+  # the ensemble with b2m's tangent blend (the default density's tangent cells: blend_variants.sh)
+  for c in nominal perturbed; do
+    cell $s bc pick-and-drop bc-pick-and-drop density-pick-and-drop-ens3 $c tangent
+    cell $s shifted pick-and-drop bc-pick-and-drop-shift1 density-pick-and-drop-ens3 $c tangent
+  done
+  cell $s push push bc-push density-push-ens3 nominal tangent
 done
