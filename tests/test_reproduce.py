@@ -29,3 +29,22 @@ def test_reproduce_smoke_end_to_end(tmp_path):
     assert main(["reproduce", "--preset", "smoke", "--out", str(out)]) == 0
     log2 = (out / "run.log").read_text()[len(log):]
     assert "[run]" not in log2 and log2.count("[cached]") >= 20
+
+
+def test_reproduce_with_a_density_ensemble_and_the_tangent_blend(tmp_path, monkeypatch):
+    from dataclasses import replace
+
+    from b2m.evaluate import reproduce
+
+    # the smoke preset with paper-ensemble's method: 2 density seeds averaged, tangent blend
+    monkeypatch.setitem(reproduce.PRESETS, "smoke", replace(reproduce.PRESETS["smoke"], density_seeds=2, blend="tangent",
+                                                           videos=0))
+    out = tmp_path / "results"
+    assert main(["reproduce", "--preset", "smoke", "--out", str(out)]) == 0
+    for task in ("pick-and-drop", "push"):
+        ens = json.loads((out / "runs" / f"density-{task}-ensemble" / "config.json").read_text())
+        assert ens["arch"] == "density-ensemble" and ens["model"]["members"] == 2
+        assert (out / "runs" / f"density-{task}-seed1" / "model.safetensors").exists()
+        bcr = json.loads((out / "evals" / f"{task}-nominal-BCpR.json").read_text())["config"]
+        assert bcr["blend"] == "tangent" and bcr["density"].endswith(f"density-{task}-ensemble")
+    assert "b2m's variant, not the paper's" in (out / "results.md").read_text()

@@ -533,7 +533,9 @@ class ReproduceConfig:
     """Results folder (data, runs, evals, plots, videos, results.md/json, run.log)."""
     preset: str = "paper"
     """'paper' (the paper's data sizes, 100 trials per cell), 'paper-resnet18' (the same with the paper's ResNet18
-    BC, 1250 steps: about twice as long), 'quick' (~5 min) or 'smoke' (tiny, for CI)."""
+    BC, 1250 steps: about twice as long), 'paper-ensemble' (the same with 3 density seeds per task averaged by
+    `b2m ensemble` and the tangent blend: b2m's best measured recovery, ~9 min longer), 'quick' (~5 min) or
+    'smoke' (tiny, for CI)."""
     seed: int = 0
     """Seed of data collection, training and evaluation."""
     force: bool = False
@@ -542,7 +544,7 @@ class ReproduceConfig:
     """Evaluation worker processes."""
 
     def __post_init__(self) -> None:
-        presets = ("paper", "paper-resnet18", "quick", "smoke")
+        presets = ("paper", "paper-resnet18", "paper-ensemble", "quick", "smoke")
         if self.preset not in presets:
             raise ValueError(f"--preset must be one of {', '.join(presets)}; got {self.preset!r}")
         if self.workers < 1:

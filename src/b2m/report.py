@@ -38,8 +38,9 @@ def _paper(paper, task, row, method, metric) -> str:
 
 
 def write_report(out: Path, cfg, results: dict, paper: dict, diag: dict, density_nll: dict, calib: dict,
-                 figs: dict[str, str], wall: float, stage_wall: dict[str, float]) -> None:
+                 figs: dict[str, str], wall: float, stage_wall: dict[str, float], method_note: str = "") -> None:
     lines = [f"# b2m reproduction (preset `{cfg.preset}`, seed {cfg.seed})", "",
+             *([method_note, ""] if method_note else []),
              "Ours: simulated MuJoCo tabletop, success rate with its 95% Wilson interval over "
              f"{next(iter(results.values()))['episodes']} seeded episodes per cell. "
              "Paper: real ABB YuMi, 20 trials per cell. `expert` is the scripted demonstrator "

@@ -44,12 +44,16 @@ class Preset:
     eval_every: int = 250
     videos: int = 2
     policy_backbone: str = "cnn"
+    density_seeds: int = 1  # > 1: that many density seeds per task, averaged by `b2m ensemble`
+    blend: str = "linear"  # BC+R's blend, as in `b2m eval --blend`
 
 
 PRESETS = {
     "paper": Preset(6, 800, 120, 60, 3000, 2500, 4000, 100),
     # The paper's BC backbone. 1250 steps of ResNet18 take ~11 min per BC here (the CNN's 2500: ~2.5 min).
     "paper-resnet18": Preset(6, 800, 120, 60, 3000, 1250, 4000, 100, policy_backbone="resnet18"),
+    # b2m's best measured recovery (README, "A density ensemble"): 3 density seeds per task and the tangent blend.
+    "paper-ensemble": Preset(6, 800, 120, 60, 3000, 2500, 4000, 100, density_seeds=3, blend="tangent"),
     "quick": Preset(6, 300, 40, 20, 400, 400, 400, 20, eval_every=100),  # 4.4 min measured on 2 cores
     "smoke": Preset(2, 30, 3, 2, 6, 6, 6, 2, batch_size=8, eval_every=6, videos=1),
 }
@@ -122,10 +126,26 @@ class Pipeline:
                                          backbone=p.policy_backbone, **common)
                 self.stage(f"train {name}", pc.out / "model.safetensors", pc, lambda pc=pc: policy.run(pc),
                            (f"collect {task}",))
-            dc = C.TrainDensityConfig(data=d / f"{task}.hdf5", encoder=r / "encoder", out=r / f"density-{task}",
-                                      steps=p.density_steps, **common)
-            self.stage(f"train density-{task}", dc.out / "model.safetensors", dc, lambda dc=dc: density.run(dc),
-                       (f"collect {task}", "train encoder"))
+            members = []
+            for k in range(p.density_seeds):
+                name = f"density-{task}" + (f"-seed{k}" if k else "")
+                dc = C.TrainDensityConfig(data=d / f"{task}.hdf5", encoder=r / "encoder", out=r / name,
+                                          steps=p.density_steps, **{**common, "seed": s + k})
+                self.stage(f"train {name}", dc.out / "model.safetensors", dc, lambda dc=dc: density.run(dc),
+                           (f"collect {task}", "train encoder"))
+                members.append(name)
+            if len(members) > 1:
+                ec = C.EnsembleDensityConfig(members=tuple(r / m for m in members), data=d / f"{task}.hdf5",
+                                             encoder=r / "encoder", out=self.density_run(task), overwrite=True)
+                self.stage(self.density_stage(task), ec.out / "model.safetensors", ec,
+                           lambda ec=ec: density.run_ensemble(ec), tuple(f"train {m}" for m in members))
+
+    def density_run(self, task: str) -> Path:
+        """The density BC+R uses: the trained one, or the ensemble of the preset's density seeds."""
+        return self.out / "runs" / (f"density-{task}" + ("-ensemble" if self.p.density_seeds > 1 else ""))
+
+    def density_stage(self, task: str) -> str:
+        return f"ensemble density-{task}" if self.p.density_seeds > 1 else f"train density-{task}"
 
     def cells(self) -> list[tuple[str, str, str, str]]:
         """(task, row, method, condition) for every evaluated cell."""
@@ -148,7 +168,7 @@ class Pipeline:
         if method == "expert":
             return C.EvalConfig(expert=True, **kw)
         if method == "BC+R":
-            kw.update(encoder=r / "encoder", density=r / f"density-{task}")
+            kw.update(encoder=r / "encoder", density=self.density_run(task), blend=self.p.blend)
         if cond == "perturbed":  # also report the rates over the seeds this policy solved nominally
             kw["solved_by"] = self.out / "evals" / f"{task}-{row.replace('perturbed', 'nominal')}-BC.json"
         return C.EvalConfig(policy=bc, **kw)
@@ -166,7 +186,7 @@ class Pipeline:
         for task, row, method, cond in self.cells():
             rec = self.p.videos if (cond == "perturbed" and method != "expert") else 0
             ec = self.eval_cfg(task, row, method, cond, record=rec)
-            deps = ("train encoder", f"train density-{task}",
+            deps = ("train encoder", self.density_stage(task),
                     f"train bc-{task}" + ("-shift1" if row.startswith("shifted") else ""), f"collect {task}")
             holder: dict[str, Any] = {}
 
@@ -192,7 +212,7 @@ class Pipeline:
             shutil.copy(lm, self.out / "plots" / "latent_map.png")
             figs["latent_map"] = "plots/latent_map.png"
         r = self.out / "runs"
-        rec = b2m.load_recovery(r / "encoder", r / "density-pick-and-drop")
+        rec = b2m.load_recovery(r / "encoder", self.density_run("pick-and-drop"))
         with open_dataset(self.out / "data" / "pick-and-drop.hdf5") as ds:
             ep = ds.episode(ds.valid[0] if ds.valid else ds.episodes[0])
             allz = [ds.episode(n) for n in ds.episodes]
@@ -246,11 +266,16 @@ class Pipeline:
         from b2m.report import write_report
 
         diag = json.loads((self.out / "runs" / "encoder" / "diagnostics.json").read_text())
-        dens = {t: json.loads((self.out / "runs" / f"density-{t}" / "metrics.json").read_text())["best_valid"]
-                for t in ("pick-and-drop", "push")}
-        calib = {t: json.loads((self.out / "runs" / f"density-{t}" / "config.json").read_text())["calibration"]
-                 for t in ("pick-and-drop", "push")}
-        write_report(self.out, self.cfg, results, PAPER, diag, dens, calib, figs, wall, self.stage_wall)
+        tasks = ("pick-and-drop", "push")
+        metrics = {t: json.loads((self.density_run(t) / "metrics.json").read_text()) for t in tasks}
+        dens = {t: m["best_valid"] if "best_valid" in m else m["valid_nll"] for t, m in metrics.items()}  # ensemble: valid_nll
+        calib = {t: json.loads((self.density_run(t) / "config.json").read_text())["calibration"] for t in tasks}
+        note = ""
+        if self.p.density_seeds > 1 or self.p.blend != "linear":
+            note = (f"**BC+R here is b2m's variant, not the paper's:** the density is the mean of {self.p.density_seeds} "
+                    f"density seeds (`b2m ensemble`) and the blend is `{self.p.blend}`; the paper's BC+R has one "
+                    "density and the linear blend (preset `paper`).")
+        write_report(self.out, self.cfg, results, PAPER, diag, dens, calib, figs, wall, self.stage_wall, note)
 
 
 def run(cfg: C.ReproduceConfig) -> None:
