@@ -55,15 +55,19 @@ def calibrate(net: DensityNet, valid: FlatEpisodes, z_valid: torch.Tensor, train
     }
 
 
+def check_demos(ds: Dataset, path: Path, image_size: int, who: str) -> None:
+    """A density is fitted to (and calibrated on) task demonstrations of its models' image size."""
+    if ds.kind != "demos":
+        raise ValueError(f"{path}: is exploration data; the density is fitted to task demonstrations")
+    if ds.image_shape[0] != image_size:
+        raise ValueError(f"{path}: {ds.image_shape[0]} px images, but {who} expects {image_size} px")
+
+
 def run(cfg: TrainDensityConfig) -> dict[str, Any]:
     encoder, _ = load_model(cfg.encoder, "encoder")
 
     def check(ds: Dataset) -> None:
-        if ds.kind != "demos":
-            raise ValueError(f"{cfg.data}: is exploration data; the density is fitted to task demonstrations")
-        if ds.image_shape[0] != encoder.cfg.image_size:
-            raise ValueError(f"{cfg.data}: {ds.image_shape[0]} px images, but {cfg.encoder} expects "
-                             f"{encoder.cfg.image_size} px")
+        check_demos(ds, cfg.data, encoder.cfg.image_size, str(cfg.encoder))
 
     split = start_run(cfg, check)
     train, valid, size, task = split.train, split.valid, split.image_size, split.task
@@ -131,10 +135,7 @@ def run_ensemble(cfg: EnsembleDensityConfig) -> dict[str, Any]:
         slot.load_state_dict(net.state_dict())
     encoder, _ = load_model(cfg.encoder, "encoder")
     with open_dataset(cfg.data) as ds:
-        if ds.kind != "demos":
-            raise ValueError(f"{cfg.data}: is exploration data; pass the demonstrations the members were fitted to")
-        if ds.image_shape[0] != ens.cfg.image_size:
-            raise ValueError(f"{cfg.data}: {ds.image_shape[0]} px images, but the members expect {ens.cfg.image_size} px")
+        check_demos(ds, cfg.data, ens.cfg.image_size, "the members")
         train, valid, task = FlatEpisodes.load(ds, ds.train), FlatEpisodes.load(ds, ds.valid), ds.task
     prepare_run_dir(cfg.out, resume=False, overwrite=cfg.overwrite)
     z_valid = encode_all(encoder, valid)
