@@ -22,7 +22,6 @@ Writes ``benchmarks/results/failures-<policy>-<condition>-seed<seed>.json``.
 from __future__ import annotations
 
 import argparse
-import multiprocessing as mp
 from pathlib import Path
 
 import numpy as np
@@ -120,8 +119,7 @@ def main() -> None:
     cfg = EvalConfig(task="pick-and-drop", policy=runs / a.policy, condition=a.condition, episodes=a.episodes,
                      seed=a.seed, workers=a.workers, **extra,
                      **({} if a.magnitude is None else {"perturbation": PerturbationConfig(magnitude=a.magnitude)}))
-    with mp.get_context("spawn").Pool(a.workers, initializer=rollout._worker_init, initargs=(cfg, None)) as pool:
-        eps = pool.map(_episode, range(a.episodes))
+    eps = rollout.map_episodes(cfg, _episode, desc=f"failure modes {a.policy} {a.condition}")
     method = "bc" if a.bc_only else "bcr"
     result = {"policy": a.policy, "method": method, "condition": a.condition, "seed": a.seed,
               "magnitude_m": cfg.perturbation.magnitude, "summary": summarize(eps), "episodes": eps}

@@ -116,6 +116,22 @@ def test_worker_count_does_not_change_results(trained, tmp_path):
     assert outs[0] == outs[1]
 
 
+def test_corrupt_run_fails_at_once_with_workers(trained, tmp_path, capsys):
+    # A truncated checkpoint used to fail inside every spawned worker, which mp.Pool respawned forever.
+    import shutil
+
+    enc, bc, den = trained
+    bad = tmp_path / "den"
+    shutil.copytree(den, bad)
+    blob = (bad / "model.safetensors").read_bytes()
+    (bad / "model.safetensors").write_bytes(blob[: len(blob) // 2])
+    out = tmp_path / "x.json"
+    assert main(["eval", "--task", "pick-and-drop", "--policy", str(bc), "--encoder", str(enc), "--density", str(bad),
+                 "--episodes", "2", "--workers", "2", "--out", str(out)]) == 2
+    assert "model.safetensors: cannot be loaded into a density model" in capsys.readouterr().err
+    assert not out.exists() and not out.with_suffix(".jsonl").exists()
+
+
 def test_eval_config_errors():
     with pytest.raises(ValueError, match="exactly one of --policy RUN or --expert"):
         EvalConfig()

@@ -12,6 +12,7 @@ import math
 import multiprocessing as mp
 import os
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any, Callable
@@ -167,15 +168,30 @@ def _worker_run(i: int) -> dict[str, Any]:
 def run_episodes(cfg: EvalConfig, manifold: np.ndarray | None = None, capture: bool = False,
                  desc: str | None = None) -> list[dict[str, Any]]:
     """Episodes 0..cfg.episodes-1 of ``cfg``, sorted; ``capture``: see :func:`run_episode`."""
-    n = cfg.episodes
     desc = desc or f"eval {cfg.task} {cfg.condition} {'expert' if cfg.expert else ('bc+r' if cfg.encoder else 'bc')}"
+    out = map_episodes(cfg, _worker_run, manifold, capture, desc)
+    return sorted(out, key=lambda r: r["episode"])
+
+
+def map_episodes(cfg: EvalConfig, fn: Callable[[int], Any], manifold: np.ndarray | None = None,
+                 capture: bool = False, desc: str = "episodes") -> list[Any]:
+    """``[fn(i) for i in range(cfg.episodes)]``, in ``cfg.workers`` spawned processes set up by ``_worker_init``.
+
+    ``fn`` must be a module-level function (it is pickled by name) that reads the worker's
+    agent and env from ``_W``. The run folders are loaded here first, so that a missing or
+    corrupt checkpoint raises its own error at once instead of inside every worker.
+    """
+    n = cfg.episodes
     if cfg.workers == 1:
         _worker_init(cfg, manifold, capture)
-        return [_worker_run(i) for i in tqdm(range(n), desc=desc, unit="ep")]
+        return [fn(i) for i in tqdm(range(n), desc=desc, unit="ep")]
+    _make_agent(cfg)
+    # A ProcessPoolExecutor whose initializer fails raises BrokenProcessPool; an mp.Pool would
+    # respawn the failing workers forever.
     ctx = mp.get_context("spawn")  # forking after a GL context exists hangs the child
-    with ctx.Pool(min(cfg.workers, n), initializer=_worker_init, initargs=(cfg, manifold, capture)) as pool:
-        out = list(tqdm(pool.imap(_worker_run, range(n)), total=n, desc=desc, unit="ep"))
-    return sorted(out, key=lambda r: r["episode"])
+    with ProcessPoolExecutor(min(cfg.workers, n), mp_context=ctx, initializer=_worker_init,
+                             initargs=(cfg, manifold, capture)) as pool:
+        return list(tqdm(pool.map(fn, range(n)), total=n, desc=desc, unit="ep"))
 
 
 def summarize(cfg: EvalConfig, records: list[dict[str, Any]], solved: set[int] | None = None) -> dict[str, Any]:
