@@ -132,6 +132,15 @@ def test_corrupt_run_fails_at_once_with_workers(trained, tmp_path, capsys):
     assert not out.exists() and not out.with_suffix(".jsonl").exists()
 
 
+def test_runs_of_another_task_are_refused(trained, tmp_path, capsys):
+    enc, bc, den = trained  # trained on pick-and-drop demonstrations
+    out = tmp_path / "x.json"
+    assert main(["eval", "--task", "push", "--policy", str(bc), "--episodes", "2", "--workers", "1",
+                 "--out", str(out)]) == 2
+    assert "trained on 'pick-and-drop' demonstrations, not 'push'; pass --task pick-and-drop" in capsys.readouterr().err
+    assert not out.exists()
+
+
 def test_eval_config_errors():
     with pytest.raises(ValueError, match="exactly one of --policy RUN or --expert"):
         EvalConfig()

@@ -148,6 +148,17 @@ def run_episode(cfg: EvalConfig, i: int, agent=None, env=None, manifold: np.ndar
 
 
 # --------------------------------------------------------------- worker processes
+def check_task(cfg: EvalConfig) -> None:
+    """Refuse a policy or density run trained on another task's demonstrations than ``cfg.task``."""
+    from b2m.models.checkpoint import read_run_config
+
+    for run, kind in ((cfg.policy, "policy"), (cfg.density, "density")):
+        trained_on = None if run is None else read_run_config(run, kind).get("train", {}).get("task")
+        if trained_on not in (None, cfg.task):
+            raise ValueError(f"{run}: is a {kind} run trained on {trained_on!r} demonstrations, not {cfg.task!r}; "
+                             f"pass --task {trained_on}, or a {kind} run trained on {cfg.task} data")
+
+
 _W: dict[str, Any] = {}
 
 
@@ -182,6 +193,7 @@ def map_episodes(cfg: EvalConfig, fn: Callable[[int], Any], manifold: np.ndarray
     corrupt checkpoint raises its own error at once instead of inside every worker.
     """
     n = cfg.episodes
+    check_task(cfg)
     if cfg.workers == 1:
         _worker_init(cfg, manifold, capture)
         return [fn(i) for i in tqdm(range(n), desc=desc, unit="ep")]
