@@ -86,6 +86,29 @@ def test_resume_continues_to_more_steps(runs, tiny_demos, tmp_path):
     assert [v["step"] for v in m["valid"]] == [5, 10]
 
 
+def test_bc_and_density_refuse_exploration_data(runs, tiny_explore, tmp_path, capsys):
+    enc = runs[0]
+    assert main(["train", "policy", "--data", str(tiny_explore), "--out", str(tmp_path / "bc"), "--steps", "2"]) == 2
+    assert main(["train", "density", "--data", str(tiny_explore), "--encoder", str(enc), "--out", str(tmp_path / "d"),
+                 "--steps", "2"]) == 2
+    err = capsys.readouterr().err
+    assert "is 'explore' data, but BC imitates task demonstrations" in err
+    assert "is 'explore' data, but the density is fitted to task demonstrations" in err
+    assert not (tmp_path / "bc" / "model.safetensors").exists()
+
+
+def test_resume_refuses_other_data_or_settings(tiny_demos, tiny_push, tmp_path, capsys):
+    out = tmp_path / "bc"
+    args = ["train", "policy", "--out", str(out), "--eval-every", "5", "--batch-size", "8", "--steps", "5"]
+    assert main(args + ["--data", str(tiny_demos)]) == 0
+    before = (out / "last.safetensors").read_bytes()
+    assert main(args + ["--data", str(tiny_push), "--steps", "10", "--resume"]) == 2
+    assert main(args + ["--data", str(tiny_demos), "--lr", "0.01", "--steps", "10", "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert "--resume would mix them: data (" in err and "lr (0.0003 -> 0.01)" in err
+    assert (out / "last.safetensors").read_bytes() == before  # nothing was trained
+
+
 @pytest.mark.parametrize("precision", ["bf16", "fp32"])
 def test_training_precision_is_applied_and_recorded(tiny_demos, tmp_path, precision):
     out = tmp_path / precision

@@ -23,6 +23,7 @@ from tqdm import tqdm
 
 from b2m.data import Dataset, open_dataset
 from b2m.data.arrays import FlatEpisodes
+from b2m.config import to_json_dict
 from b2m.models.checkpoint import RunError, read_run_config, save_model, save_tensors, write_json
 
 
@@ -57,14 +58,53 @@ def start_run(cfg: Any, check: Callable[[Dataset], None] | None = None) -> Split
     set_threads()
     seed_everything(cfg.seed)
     prepare_run_dir(cfg.out, cfg.resume, cfg.overwrite)
+    if cfg.resume:
+        check_resume(cfg)
     with open_dataset(cfg.data) as ds:
         if check is not None:
             check(ds)
         return Split(FlatEpisodes.load(ds, ds.train), FlatEpisodes.load(ds, ds.valid), ds.image_shape[0], ds.task)
 
 
+def require_demos(ds: Dataset, who: str) -> None:
+    """Refuse exploration data where task demonstrations are needed (``who``: e.g. "BC imitates")."""
+    if ds.kind != "demos":
+        raise ValueError(f"{ds.path}: is {ds.kind!r} data, but {who} task demonstrations; pass a file written by "
+                         "`b2m collect demos` (or `b2m collect rollouts`)")
+
+
 def set_threads() -> None:
     torch.set_num_threads(max(1, os.cpu_count() or 1))
+
+
+# What a resumed run may change: how long it trains and how often it is evaluated.
+RESUMABLE_CHANGES = frozenset({"steps", "eval_every", "resume", "overwrite", "out"})
+
+
+def check_resume(cfg: Any) -> None:
+    """Refuse to resume ``cfg.out`` with other data or settings than it was started with.
+
+    Path fields count as changed only when both files exist and differ, so that a run moved
+    or resumed from another working directory is not refused for its relative paths.
+    """
+    cfg_path = Path(cfg.out) / "config.json"
+    if not cfg_path.exists():  # no checkpoint was kept yet (no finite valid metric)
+        return
+    before = json.loads(cfg_path.read_text()).get("train", {})
+    now = to_json_dict(cfg)
+    changed = []
+    for key, value in now.items():
+        if key in RESUMABLE_CHANGES or key not in before or before[key] == value:
+            continue
+        if isinstance(getattr(cfg, key), Path) and before[key] is not None and value is not None:
+            old, new = Path(before[key]), Path(value)
+            if not (old.exists() and new.exists()) or os.path.samefile(old, new):
+                continue
+        changed.append(f"{key} ({before[key]!r} -> {value!r})")
+    if changed:
+        raise ValueError(f"{cfg.out}: was started with other settings; --resume would mix them: {', '.join(changed)}. "
+                         "Resume with the run's own settings (its config.json, under 'train'; only --steps and "
+                         "--eval-every may change), or start a new run in another --out")
 
 
 def prepare_run_dir(out: Path, resume: bool, overwrite: bool) -> None:

@@ -21,7 +21,7 @@ from b2m.models.checkpoint import RunError, load_model, save_model, write_json
 from b2m.models.density import (DensityConfig, DensityEnsemble, DensityEnsembleConfig, DensityNet, density_loss,
                                 gripper_context)
 from b2m.recovery.policy import file_digest
-from b2m.train.common import Loop, fit, prepare_run_dir, set_threads, start_run, write_calibration
+from b2m.train.common import Loop, fit, prepare_run_dir, require_demos, set_threads, start_run, write_calibration
 from b2m.train.encoder import encode_all
 
 
@@ -57,8 +57,7 @@ def calibrate(net: DensityNet, valid: FlatEpisodes, z_valid: torch.Tensor, train
 
 def check_demos(ds: Dataset, path: Path, image_size: int, who: str) -> None:
     """A density is fitted to (and calibrated on) task demonstrations of its models' image size."""
-    if ds.kind != "demos":
-        raise ValueError(f"{path}: is exploration data; the density is fitted to task demonstrations")
+    require_demos(ds, "the density is fitted to")
     if ds.image_shape[0] != image_size:
         raise ValueError(f"{path}: {ds.image_shape[0]} px images, but {who} expects {image_size} px")
 

@@ -12,7 +12,7 @@ from b2m.config import TrainPolicyConfig, to_json_dict
 from b2m.data.arrays import FlatEpisodes
 from b2m.models.checkpoint import load_model
 from b2m.models.policy import BCPolicy, PolicyConfig, bc_loss
-from b2m.train.common import Loop, fit, start_run, write_calibration
+from b2m.train.common import Loop, fit, require_demos, start_run, write_calibration
 
 
 def shifted_pairs(eps: FlatEpisodes, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -37,7 +37,7 @@ def random_shift(x: torch.Tensor, pad: int, rng: np.random.Generator) -> torch.T
 
 
 def run(cfg: TrainPolicyConfig) -> dict[str, Any]:
-    split = start_run(cfg)
+    split = start_run(cfg, lambda ds: require_demos(ds, "BC imitates"))
     train, valid, size, task = split.train, split.valid, split.image_size, split.task
     ti, ta = shifted_pairs(train, cfg.shift_actions)
     vi, va = shifted_pairs(valid, cfg.shift_actions)
