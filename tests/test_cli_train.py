@@ -307,7 +307,7 @@ def test_off_manifold_probes(runs, tiny_demos):
         assert 0.0 <= alone["success_rate"] <= 1.0 and alone["starts"] == 2
 
 
-def test_density_ensemble_command(runs, tiny_demos, tmp_path, capsys):
+def test_density_ensemble_command(runs, tiny_demos, tiny_push, tmp_path, capsys):
     enc, bc, den = runs
     other, ens = tmp_path / "den-s1", tmp_path / "ens"
     assert main(["train", "density", "--data", str(tiny_demos), "--encoder", str(enc), "--out", str(other),
@@ -334,6 +334,9 @@ def test_density_ensemble_command(runs, tiny_demos, tmp_path, capsys):
     assert main(["ensemble", "--members", str(den), str(ens), "--data", str(tiny_demos), "--encoder", str(enc),
                  "--out", str(tmp_path / "bad")]) == 2
     assert "already an ensemble" in capsys.readouterr().err
+    assert main(["ensemble", "--members", str(den), str(other), "--data", str(tiny_push), "--encoder", str(enc),
+                 "--out", str(tmp_path / "bad")]) == 2
+    assert "fitted to 'pick-and-drop' demonstrations, but" in capsys.readouterr().err and not (tmp_path / "bad").exists()
     assert main(["ensemble", "--members", str(den), str(other), "--data", str(tiny_demos), "--encoder", str(enc),
                  "--out", str(ens)]) == 2
     assert "exists" in capsys.readouterr().err

@@ -114,7 +114,7 @@ def run_ensemble(cfg: EnsembleDensityConfig) -> dict[str, Any]:
     """``b2m ensemble``: K density runs as one run folder, its eps calibrated afresh."""
     set_threads()
     digest = file_digest(Path(cfg.encoder) / "model.safetensors")
-    members, model_cfgs = [], []
+    members, model_cfgs, tasks = [], [], []
     for run in cfg.members:
         net, mcfg = load_model(run, "density")
         if isinstance(net, DensityEnsemble):
@@ -124,6 +124,7 @@ def run_ensemble(cfg: EnsembleDensityConfig) -> dict[str, Any]:
                            f"(it names {mcfg.get('encoder_run')}); pass that encoder, or retrain it")
         members.append(net)
         model_cfgs.append(asdict(net.cfg))  # with defaults filled in for runs older than a field
+        tasks.append(mcfg.get("train", {}).get("task"))
     for run, m in zip(cfg.members[1:], model_cfgs[1:]):
         diff = sorted(k for k in set(m) | set(model_cfgs[0]) if m.get(k) != model_cfgs[0].get(k))
         if diff:
@@ -135,6 +136,10 @@ def run_ensemble(cfg: EnsembleDensityConfig) -> dict[str, Any]:
     encoder, _ = load_model(cfg.encoder, "encoder")
     with open_dataset(cfg.data) as ds:
         check_demos(ds, cfg.data, ens.cfg.image_size, "the members")
+        for run, task in zip(cfg.members, tasks):
+            if task not in (None, ds.task):
+                raise ValueError(f"{run}: was fitted to {task!r} demonstrations, but {cfg.data} holds {ds.task!r} ones; "
+                                 "an ensemble's members and --data must be of one task")
         train, valid, task = FlatEpisodes.load(ds, ds.train), FlatEpisodes.load(ds, ds.valid), ds.task
     prepare_run_dir(cfg.out, resume=False, overwrite=cfg.overwrite)
     z_valid = encode_all(encoder, valid)
