@@ -33,24 +33,31 @@ def main() -> None:
     p.add_argument("--densities", nargs="+", required=True, help="density run folders, relative to --results")
     p.add_argument("--evals", nargs="*", default=[], help="perturbed BC+R eval JSONs, relative to --results")
     p.add_argument("--probes", type=int, default=100)
+    p.add_argument("--out", type=Path, default=None,
+                   help="output JSON (default: benchmarks/results/density-probes.json, -<task> added for other tasks)")
     a = p.parse_args()
 
     rows = []
     with open_dataset(a.results / "data" / f"{a.task}.hdf5") as ds:
+        has_open = any((ds.episode(n).gripper[:, 0] < 0.5).any() for n in ds.valid)
         for k, d in enumerate(a.densities):
             rec = load_recovery(a.results / "runs" / "encoder", a.results / d)
             m = json.loads((a.results / d / "metrics.json").read_text())
-            row = {"density": d, "valid_nll": m["best_valid"], "best_step": m["best_step"],
+            # an ensemble run (`b2m ensemble`) was not trained: its metrics.json holds its valid NLL only
+            row = {"density": d, "valid_nll": m.get("best_valid", m.get("valid_nll")), "best_step": m.get("best_step"),
                    "auroc": ood_auroc(rec, ds, n=2 * a.probes)["auroc"],
                    "recovery_alone": recovery_alone(rec, ds, n=a.probes)["success_rate"],
-                   "auroc_open": ood_auroc(rec, ds, n=2 * a.probes, open_only=True)["auroc"],
-                   "recovery_alone_open": recovery_alone(rec, ds, n=a.probes, open_only=True)["success_rate"]}
+                   # push keeps the gripper closed: no open-gripper states to probe there
+                   "auroc_open": ood_auroc(rec, ds, n=2 * a.probes, open_only=True)["auroc"] if has_open else None,
+                   "recovery_alone_open": (recovery_alone(rec, ds, n=a.probes, open_only=True)["success_rate"]
+                                           if has_open else None)}
             if k < len(a.evals):
                 ev = json.loads((a.results / a.evals[k]).read_text())
                 row["eval"], row["perturbed_drop"] = a.evals[k], ev["rates"]["drop"]["rate"]
             rows.append(row)
             print(" ".join(f"{key} {v:.3f}" if isinstance(v, float) else f"{key} {v}" for key, v in row.items()), flush=True)
-    write_json(Path("benchmarks/results/density-probes.json"), {"task": a.task, "probes": a.probes, "rows": rows})
+    out = a.out or Path("benchmarks/results/density-probes" + ("" if a.task == "pick-and-drop" else f"-{a.task}") + ".json")
+    write_json(out, {"task": a.task, "probes": a.probes, "rows": rows})
 
 
 if __name__ == "__main__":

@@ -286,7 +286,7 @@ def test_score_refuses_data_of_another_image_size(runs, tmp_path, capsys):
     assert "96 px images" in capsys.readouterr().err
 
 
-def test_off_manifold_probes(runs, tiny_demos):
+def test_off_manifold_probes(runs, tiny_demos, tiny_push):
     from b2m.data import open_dataset
     from b2m.evaluate.offmanifold import ood_auroc, recovery_alone, sample_probe_states
 
@@ -305,6 +305,9 @@ def test_off_manifold_probes(runs, tiny_demos):
         assert 0.0 <= ood["auroc"] <= 1.0 and ood["pairs"] == 4
         alone = recovery_alone(rec, ds, n=2, steps=3)
         assert 0.0 <= alone["success_rate"] <= 1.0 and alone["starts"] == 2
+    with open_dataset(tiny_push) as ds:  # push keeps the gripper closed: there is no open state (this used to hang)
+        with pytest.raises(ValueError, match="no held-out step has an open gripper"):
+            sample_probe_states(ds, 2, np.random.default_rng(0), open_only=True)
 
 
 def test_density_ensemble_command(runs, tiny_demos, tiny_push, tmp_path, capsys):

@@ -32,6 +32,9 @@ def sample_probe_states(ds: Dataset, n: int, rng: np.random.Generator, lo: float
                         open_only: bool = False) -> list[tuple[ProbeState, ProbeState]]:
     """n pairs (demonstrated state, same state displaced by lo..hi metres in a random 3-D direction)."""
     eps = [ds.episode(name) for name in ds.valid]
+    if open_only and not any((ep.gripper[:, 0] < 0.5).any() for ep in eps):
+        raise ValueError(f"{ds.path}: no held-out step has an open gripper, so there is no open-gripper state to probe; "
+                         "drop open_only (push demonstrations keep the gripper closed)")
     pairs = []
     while len(pairs) < n:
         ep = eps[rng.integers(len(eps))]
