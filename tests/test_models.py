@@ -1,3 +1,5 @@
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -338,3 +340,13 @@ def test_bad_run_folders(tmp_path):
     w.write_bytes(w.read_bytes()[:100])
     with pytest.raises(RunError, match="cannot be loaded"):
         load_model(tmp_path / "trunc", "encoder")
+    # config.json edited by hand: each problem named, not a bare KeyError
+    save_model(tmp_path / "edit", "encoder", Encoder(EncoderConfig()), {})
+    path = tmp_path / "edit" / "config.json"
+    good = json.loads(path.read_text())
+    for edit, match in (({"model": None}, 'has no "model" section'),
+                        ({"arch": "encoder-v9"}, 'unknown "arch" \'encoder-v9\''),
+                        ({"model": {**good["model"], "image_size": "big"}}, "does not describe a buildable encoder")):
+        path.write_text(json.dumps({**good, **edit}))
+        with pytest.raises(RunError, match=match):
+            load_model(tmp_path / "edit", "encoder")

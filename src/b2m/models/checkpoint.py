@@ -81,9 +81,22 @@ def load_model(run_dir: str | os.PathLike, kind: str) -> tuple[torch.nn.Module, 
     """Rebuild the model of a run folder from its JSON config and safetensors weights."""
     run_dir = Path(run_dir)
     cfg = read_run_config(run_dir, kind)
-    cls, cfg_cls = MODEL_ARCHS[cfg["arch"]] if cfg.get("arch") in MODEL_ARCHS else MODEL_KINDS[kind]
+    where = run_dir / "config.json"
+    arch = cfg.get("arch")
+    if arch is not None and arch not in MODEL_ARCHS:
+        raise RunError(f"{where}: unknown \"arch\" {arch!r} (known: {', '.join(sorted(MODEL_ARCHS))}); "
+                       "was it written by a newer b2m? Retrain the run, or upgrade b2m")
+    if not isinstance(cfg.get("model"), dict):
+        raise RunError(f"{where}: has no \"model\" section, so the architecture is unknown; "
+                       "it was not written by `b2m train`, or was edited: retrain the run")
+    cls, cfg_cls = MODEL_ARCHS[arch] if arch is not None else MODEL_KINDS[kind]
     names = {f.name for f in fields(cfg_cls)}
-    model = cls(cfg_cls(**{k: v for k, v in cfg["model"].items() if k in names}))
+    try:
+        model_cfg = cfg_cls(**{k: v for k, v in cfg["model"].items() if k in names})
+        model = cls(model_cfg)
+    except (TypeError, ValueError) as e:  # a value edited to something the model cannot be built with
+        raise RunError(f"{where}: its \"model\" section does not describe a buildable {kind} model ({e}); "
+                       "retrain the run") from e
     try:
         state = load_file(str(run_dir / "model.safetensors"))
         model.load_state_dict(state)
