@@ -8,6 +8,8 @@ import pytest
 import b2m
 from b2m.cli import main
 from b2m.envs import make_env
+from b2m.models.checkpoint import save_model
+from b2m.models.encoder import Encoder, EncoderConfig
 from b2m.recovery import AugmentedPolicy, BCAgent, Recovery, RecoveryWrapper
 
 
@@ -84,6 +86,19 @@ def test_resume_continues_to_more_steps(runs, tiny_demos, tmp_path):
     assert main(args + ["--steps", "10", "--resume"]) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert [v["step"] for v in m["valid"]] == [5, 10]
+
+
+def test_density_resume_refuses_a_retrained_encoder(runs, tiny_demos, tmp_path, capsys):
+    import shutil
+
+    enc = tmp_path / "enc"
+    shutil.copytree(runs[0], enc)
+    args = ["train", "density", "--data", str(tiny_demos), "--encoder", str(enc), "--out", str(tmp_path / "d"),
+            "--eval-every", "2", "--batch-size", "16"]
+    assert main(args + ["--steps", "2"]) == 0
+    save_model(enc, "encoder", Encoder(EncoderConfig()), {})  # the same folder, other weights
+    assert main(args + ["--steps", "4", "--resume"]) == 2
+    assert "--resume would mix two latent spaces" in capsys.readouterr().err
 
 
 def test_bc_and_density_refuse_exploration_data(runs, tiny_explore, tmp_path, capsys):

@@ -21,9 +21,9 @@ import torch
 from safetensors.torch import load_file
 from tqdm import tqdm
 
+from b2m.config import to_json_dict
 from b2m.data import Dataset, open_dataset
 from b2m.data.arrays import FlatEpisodes
-from b2m.config import to_json_dict
 from b2m.models.checkpoint import RunError, read_run_config, save_model, save_tensors, write_json
 
 

@@ -17,7 +17,7 @@ import torch
 from b2m.config import EnsembleDensityConfig, TrainDensityConfig, to_json_dict
 from b2m.data import Dataset, open_dataset
 from b2m.data.arrays import FlatEpisodes
-from b2m.models.checkpoint import RunError, load_model, save_model, write_json
+from b2m.models.checkpoint import RunError, load_model, read_run_config, save_model, write_json
 from b2m.models.density import (DensityConfig, DensityEnsemble, DensityEnsembleConfig, DensityNet, density_loss,
                                 gripper_context)
 from b2m.recovery.policy import file_digest
@@ -64,9 +64,15 @@ def check_demos(ds: Dataset, path: Path, image_size: int, who: str) -> None:
 
 def run(cfg: TrainDensityConfig) -> dict[str, Any]:
     encoder, _ = load_model(cfg.encoder, "encoder")
+    digest = file_digest(Path(cfg.encoder) / "model.safetensors")
 
     def check(ds: Dataset) -> None:
         check_demos(ds, cfg.data, encoder.cfg.image_size, str(cfg.encoder))
+        kept = cfg.resume and (Path(cfg.out) / "config.json").exists()
+        before = read_run_config(cfg.out, "density").get("encoder_digest") if kept else None
+        if before not in (None, digest):  # the same path, but the encoder was retrained since
+            raise RunError(f"{cfg.out}: was started on the latents of another encoder than the one now in {cfg.encoder}; "
+                           "--resume would mix two latent spaces: retrain the density without --resume")
 
     split = start_run(cfg, check)
     train, valid, size, task = split.train, split.valid, split.image_size, split.task
@@ -95,7 +101,6 @@ def run(cfg: TrainDensityConfig) -> dict[str, Any]:
         return nll, {"valid_nll": nll}
 
     calib: dict[str, Any] = {}
-    digest = file_digest(Path(cfg.encoder) / "model.safetensors")
     train_cfg = {**to_json_dict(cfg), "image_size": size, "task": task}
     loop = Loop("density", net, train_cfg, batch, loss, evaluate,
                 extra_config=lambda: {"encoder_run": str(Path(cfg.encoder).resolve()), "encoder_digest": digest,
