@@ -28,6 +28,20 @@ def test_success_bars_at_zero_and_full_rates(tmp_path):
     assert out.stat().st_size > 0
 
 
+def test_side_by_side_video_labels_and_pads_the_shorter_episode(tmp_path):
+    import imageio.v3 as iio
+
+    from b2m.viz.plots import side_by_side_video
+
+    frame = np.zeros((64, 64, 3), np.uint8)
+    left = {"frames": [frame] * 5, "trace": {"rho_bar": [1.0] * 5, "perturbed": [True, True, False, False, False]}}
+    right = {"frames": [frame] * 3, "trace": {"rho_bar": [0.0] * 3, "perturbed": [True, False, False]}}
+    out = iio.imread(side_by_side_video(left, right, tmp_path / "v.gif"), index=None)
+    assert out.shape[:3] == (5, 3 * 64 + 8, 2 * 3 * 64 + 4)  # T = the longer episode; frames x3, the rho_bar bar, a gap
+    assert out[:, :13].max() > 200  # the caption band has white text on every frame
+    assert (out[0, -4:, :64] > 100).any() and not (out[0, -4:, -64:] > 100).any()  # rho_bar 1 drawn, 0 empty
+
+
 @pytest.mark.parametrize("theta", [0.0, 0.6, 1.4])
 def test_perturbation_moves_gripper_as_configured(theta):
     p = PerturbationConfig(magnitude=0.08, push_steps=20, pause_steps=9)

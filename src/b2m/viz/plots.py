@@ -128,16 +128,31 @@ def _rho_bar_strip(frame: np.ndarray, rho_bar: float | None, scale: int) -> np.n
     return np.concatenate([f, bar], 0)
 
 
-def side_by_side_video(left: dict, right: dict, path: Path, scale: int = 3) -> Path:
+def _caption(frame: np.ndarray, text: str) -> np.ndarray:
+    """``text`` in white on a dark band over the top of ``frame``: who acts, the step, whether the push is on."""
+    from PIL import Image, ImageDraw
+
+    im = Image.fromarray(frame)
+    draw = ImageDraw.Draw(im)
+    draw.rectangle((0, 0, im.width, 13), fill=(30, 30, 30))
+    draw.text((3, 1), text, fill=(255, 255, 255))
+    return np.asarray(im)
+
+
+def side_by_side_video(left: dict, right: dict, path: Path, scale: int = 3,
+                       labels: tuple[str, str] = ("BC", "BC + recovery")) -> Path:
     """GIF: BC (left) and BC+recovery (right) on the same seed; the bar under each frame is rho_bar (green = 1)."""
     T = max(len(left["frames"]), len(right["frames"]))
     out = []
     for t in range(T):
         row = []
-        for ep in (left, right):
+        for ep, label in zip((left, right), labels):
             k = min(t, len(ep["frames"]) - 1)
             rb = ep["trace"]["rho_bar"][k] if ep["trace"]["rho_bar"] else None
-            row.append(_rho_bar_strip(ep["frames"][k], rb, scale))
+            pushed = bool(ep["trace"].get("perturbed", [False] * (k + 1))[k])
+            text = f"{label}  t={k}" + ("  pushed" if pushed else "") + ("  (ended)" if t > k else "")
+            row.append(_rho_bar_strip(_caption(np.ascontiguousarray(ep["frames"][k]).repeat(scale, 0).repeat(scale, 1),
+                                               text), rb, 1))
         sep = np.full((row[0].shape[0], 4, 3), 255, np.uint8)
         out.append(np.concatenate([row[0], sep, row[1]], 1))
     return write_gif(path, out, fps=10, upscale=1)
