@@ -21,7 +21,7 @@ import json
 from pathlib import Path
 
 from b2m.data import open_dataset
-from b2m.evaluate.offmanifold import ood_auroc, recovery_alone
+from b2m.evaluate.offmanifold import has_open_states, ood_auroc, recovery_alone
 from b2m.models.checkpoint import write_json
 from b2m.recovery import load_recovery
 
@@ -39,7 +39,7 @@ def main() -> None:
 
     rows = []
     with open_dataset(a.results / "data" / f"{a.task}.hdf5") as ds:
-        has_open = any((ds.episode(n).gripper[:, 0] < 0.5).any() for n in ds.valid)
+        has_open = has_open_states(ds)
         for k, d in enumerate(a.densities):
             rec = load_recovery(a.results / "runs" / "encoder", a.results / d)
             m = json.loads((a.results / d / "metrics.json").read_text())

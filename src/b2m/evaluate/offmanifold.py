@@ -28,11 +28,16 @@ class ProbeState:
     ever_closed: bool = False  # the gripper closed at this step or before it in the demonstration
 
 
+def has_open_states(ds: Dataset) -> bool:
+    """Whether any held-out step has an open gripper (push demonstrations keep it closed)."""
+    return any((ds.episode(name).gripper[:, 0] < 0.5).any() for name in ds.valid)
+
+
 def sample_probe_states(ds: Dataset, n: int, rng: np.random.Generator, lo: float = 0.05, hi: float = 0.15,
                         open_only: bool = False) -> list[tuple[ProbeState, ProbeState]]:
     """n pairs (demonstrated state, same state displaced by lo..hi metres in a random 3-D direction)."""
     eps = [ds.episode(name) for name in ds.valid]
-    if open_only and not any((ep.gripper[:, 0] < 0.5).any() for ep in eps):
+    if open_only and not has_open_states(ds):
         raise ValueError(f"{ds.path}: no held-out step has an open gripper, so there is no open-gripper state to probe; "
                          "drop open_only (push demonstrations keep the gripper closed)")
     pairs = []

@@ -66,13 +66,14 @@ def run(cfg: TrainDensityConfig) -> dict[str, Any]:
     encoder, _ = load_model(cfg.encoder, "encoder")
     digest = file_digest(Path(cfg.encoder) / "model.safetensors")
 
+    kept = cfg.resume and (Path(cfg.out) / "config.json").exists()
+    before = read_run_config(cfg.out, "density").get("encoder_digest") if kept else None
+    if before not in (None, digest):  # the same path, but the encoder was retrained since
+        raise RunError(f"{cfg.out}: was started on the latents of another encoder than the one now in {cfg.encoder}; "
+                       "--resume would mix two latent spaces: retrain the density without --resume")
+
     def check(ds: Dataset) -> None:
         check_demos(ds, cfg.data, encoder.cfg.image_size, str(cfg.encoder))
-        kept = cfg.resume and (Path(cfg.out) / "config.json").exists()
-        before = read_run_config(cfg.out, "density").get("encoder_digest") if kept else None
-        if before not in (None, digest):  # the same path, but the encoder was retrained since
-            raise RunError(f"{cfg.out}: was started on the latents of another encoder than the one now in {cfg.encoder}; "
-                           "--resume would mix two latent spaces: retrain the density without --resume")
 
     split = start_run(cfg, check)
     train, valid, size, task = split.train, split.valid, split.image_size, split.task
