@@ -200,8 +200,8 @@ class TrainPolicyConfig:
     """Pair each image with the action this many steps later (the paper's shifted-actions run: 1)."""
     use_gripper: bool = True
     """Feed the gripper state to the policy."""
-    steps: int = 2500
-    """Optimiser steps."""
+    steps: int = 5000
+    """Optimiser steps (5000: BC+R's perturbed drop rose from 13-17% at 2500 to 24-34%, see the README)."""
     batch_size: int = 64
     """Samples per step."""
     lr: float = 3e-4
@@ -221,10 +221,11 @@ class TrainPolicyConfig:
     carrying frames; 0 uses the close threshold for both."""
     eval_every: int = 250
     """Evaluate on the valid episodes (and keep the best) every this many steps."""
-    precision: str = "fp32"
-    """Training arithmetic: 'fp32'; 'bf16' runs the convolutions under bfloat16 autocast (heads, losses, weights and
-    validation stay fp32; faster on CPUs with AMX, less accurate, see the README); 'auto': bf16 where the CPU has
-    AMX, else fp32. Inference always runs in fp32."""
+    precision: str = "auto"
+    """Training arithmetic: 'auto' (the default): bf16 where the CPU has AMX, else fp32; 'bf16' runs the convolutions
+    under bfloat16 autocast (heads, losses, weights and validation stay fp32); 'fp32'. BC trains as well in bf16 and
+    1.6x faster with AMX (the encoder and the density, whose outputs are millimetre geometry, stay fp32 by default;
+    see the README). Inference always runs in fp32."""
     seed: int = 0
     """Seed of initialisation and batch sampling."""
     resume: bool = False

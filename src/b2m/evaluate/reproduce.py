@@ -44,16 +44,17 @@ class Preset:
     eval_every: int = 250
     videos: int = 2
     policy_backbone: str = "cnn"
+    policy_precision: str = "auto"  # as `b2m train policy --precision`
     density_seeds: int = 1  # > 1: that many density seeds per task, averaged by `b2m ensemble`
     blend: str = "linear"  # BC+R's blend, as in `b2m eval --blend`
 
 
 PRESETS = {
-    "paper": Preset(6, 800, 120, 60, 3000, 2500, 4000, 100),
-    # The paper's BC backbone. 1250 steps of ResNet18 take ~11 min per BC here (the CNN's 2500: ~2.5 min).
-    "paper-resnet18": Preset(6, 800, 120, 60, 3000, 1250, 4000, 100, policy_backbone="resnet18"),
+    "paper": Preset(6, 800, 120, 60, 3000, 5000, 4000, 100),
+    # The paper's BC backbone. 1250 steps of ResNet18 take ~11 min per BC here in fp32, as measured in the README.
+    "paper-resnet18": Preset(6, 800, 120, 60, 3000, 1250, 4000, 100, policy_backbone="resnet18", policy_precision="fp32"),
     # b2m's best measured recovery (README, "A density ensemble"): 3 density seeds per task and the tangent blend.
-    "paper-ensemble": Preset(6, 800, 120, 60, 3000, 2500, 4000, 100, density_seeds=3, blend="tangent"),
+    "paper-ensemble": Preset(6, 800, 120, 60, 3000, 5000, 4000, 100, density_seeds=3, blend="tangent"),
     "quick": Preset(6, 300, 40, 20, 400, 400, 400, 20, eval_every=100),  # 4.4 min measured on 2 cores
     "smoke": Preset(2, 30, 3, 2, 6, 6, 6, 2, batch_size=8, eval_every=6, videos=1),
 }
@@ -123,7 +124,7 @@ class Pipeline:
             for k in shifts:
                 name = f"bc-{task}" + ("-shift1" if k else "")
                 pc = C.TrainPolicyConfig(data=d / f"{task}.hdf5", out=r / name, steps=p.policy_steps, shift_actions=k,
-                                         backbone=p.policy_backbone, **common)
+                                         backbone=p.policy_backbone, precision=p.policy_precision, **common)
                 self.stage(f"train {name}", pc.out / "model.safetensors", pc, lambda pc=pc: policy.run(pc),
                            (f"collect {task}",))
             members = []
