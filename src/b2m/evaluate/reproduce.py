@@ -55,7 +55,7 @@ PRESETS = {
     "paper-resnet18": Preset(6, 800, 120, 60, 3000, 1250, 4000, 100, policy_backbone="resnet18", policy_precision="fp32"),
     # b2m's best measured recovery (README, "A density ensemble"): 3 density seeds per task and the tangent blend.
     "paper-ensemble": Preset(6, 800, 120, 60, 3000, 5000, 4000, 100, density_seeds=3, blend="tangent"),
-    "quick": Preset(6, 300, 40, 20, 400, 400, 400, 20, eval_every=100),  # 4.4 min measured on 2 cores
+    "quick": Preset(6, 300, 40, 20, 400, 400, 400, 20, eval_every=100),  # 4.0 min measured on 2 cores (2026-12-13)
     "smoke": Preset(2, 30, 3, 2, 6, 6, 6, 2, batch_size=8, eval_every=6, videos=1),
 }
 
