@@ -14,7 +14,7 @@ source benchmarks/common.sh; export SHOW_LENGTH=1
 for s in $STEPS; do
   run=$OUT/bc-resnet18-$s
   $B train policy --backbone resnet18 --data $R/data/pick-and-drop.hdf5 --out $run --steps $s \
-     --eval-every $((s / 5)) --overwrite > $OUT/train-resnet18-$s.log 2>&1
+     --eval-every $((s / 5)) --precision fp32 --overwrite > $OUT/train-resnet18-$s.log 2>&1
   .venv/bin/python -c "import json,sys; print(sys.argv[1], 'train_time_s', round(json.load(open(sys.argv[1] + '/metrics.json'))['train_time_s'], 1))" $run
   for c in nominal perturbed; do
     $B eval --task pick-and-drop --condition $c --policy $run --out $OUT/resnet18-$s-bc-$c.json > /dev/null

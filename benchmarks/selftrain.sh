@@ -4,7 +4,8 @@
 #   [TASK=push COLLECT=nominal EXTRA_PUSHES=0 TANGENT=1 SHIFT=1 CAP=70] bash benchmarks/selftrain.sh [results] [ROUNDS] [SEEDS...]
 # Round k collects 400 rollouts (COLLECT: perturbed by default) of the current BC with recovery (rollout seed
 # 99 + k, disjoint from the evaluation seeds), appends the successful ones to the current training set, and trains
-# a new BC with the reproduction's BC settings (2500 steps, training seed 0). Each round's control trains the same
+# a new BC with the BC settings its README results were measured with (the previous default: 2500 steps in
+# fp32, training seed 0). Each round's control trains the same
 # BC on as many episodes of the demonstrator (its first 120 + the rollouts kept so far). Every BC, the original
 # included, is evaluated alone and with recovery (the reproduction's encoder and density, unchanged): nominal and
 # perturbed on each evaluation seed (default: 0, the tables', and 1), and, on seed 0, under two pushes it never
@@ -49,7 +50,7 @@ evaluate() {  # label, policy run
 }
 train() {  # data, run folder
   if [ ! -f $2/.selftrain-done ]; then  # a finished run, not one cut off after its first checkpoint
-    $B train policy --data $1 --out $2 --steps 2500 --shift-actions $SHIFT --overwrite && touch $2/.selftrain-done
+    $B train policy --data $1 --out $2 --steps 2500 --precision fp32 --shift-actions $SHIFT --overwrite && touch $2/.selftrain-done
   fi
 }
 control() {  # the control for a training set: as many episodes, all from the demonstrator (nominal, no pushes)
