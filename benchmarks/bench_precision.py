@@ -86,6 +86,11 @@ def quality(results: Path, seed: int) -> dict:
     cfg = lambda run: json.loads((run / "config.json").read_text())["train"]  # noqa: E731
     fp = {"encoder": runs / "encoder", "bc": runs / "bc-pick-and-drop", "density": runs / "density-pick-and-drop"}
     bf = {k: out / k for k in fp}
+    for part, run in fp.items():  # the reference rows are labelled fp32: make sure they are
+        if _metrics(run).get("precision", "fp32") != "fp32":
+            raise SystemExit(f"{run} was trained in {_metrics(run)['precision']}, but this benchmark compares bf16 "
+                             "against fp32 reference runs (BC's default became --precision auto, i.e. bf16 on AMX); "
+                             f"retrain the {part} with --precision fp32, or point --results at a folder of fp32 runs")
     common = ["--precision", "bf16", "--overwrite"]
     e = cfg(fp["encoder"])
     assert b2m(["train", "encoder", "--data", e["data"], "--out", str(bf["encoder"]), "--steps", str(e["steps"]),
