@@ -23,7 +23,7 @@ grep -a "^encoder:" $OUT/train-encoder.log
 timed train-policy $B train policy --data $D/pick-and-drop.hdf5 --out $R/bc-pick-and-drop --overwrite
 timed train-density $B train density --data $D/pick-and-drop.hdf5 --encoder $R/encoder --out $R/density-pick-and-drop --overwrite
 grep -a "^density:" $OUT/train-density.log
-BCR="--encoder $R/encoder --density $R/density-pick-and-drop"
+BCR="--encoder $R/encoder --density $R/density-pick-and-drop --blend linear"  # the paper's blend, as measured
 for s in 0 1; do
   for c in nominal perturbed; do
     $B eval --task pick-and-drop --condition $c --episodes 100 --seed $s --policy $R/bc-pick-and-drop \

@@ -63,6 +63,8 @@ def main() -> None:
                    help="time limit override (default: the task's 100 steps, as in the reproduced tables)")
     p.add_argument("--variants", nargs="*", default=None, help="names from the grid (default: all)")
     p.add_argument("--out-dir", type=Path, default=Path("benchmarks/results"))
+    p.add_argument("--blend", default="linear", choices=("linear", "tangent"),
+                   help="BC+R's blend (default: the paper's linear one, which the README's numbers here use)")
     a = p.parse_args()
     runs = a.results / "runs"
     cal = read_run_config(runs / "density-pick-and-drop")["calibration"]
@@ -74,7 +76,7 @@ def main() -> None:
     stem = f"ablation-{a.policy}-{a.condition}" + (f"-T{a.max_episode_steps}" if a.max_episode_steps else "")
     rows = {}
     for name in names:
-        kw = {"encoder": runs / "encoder", "density": runs / "density-pick-and-drop", **grid[name]}
+        kw = {"encoder": runs / "encoder", "density": runs / "density-pick-and-drop", "blend": a.blend, **grid[name]}
         cfg = EvalConfig(task="pick-and-drop", policy=runs / a.policy, condition=a.condition, episodes=a.episodes,
                          workers=a.workers, max_episode_steps=a.max_episode_steps,
                          out=a.out_dir / stem / f"{len(rows):02d}.json", **kw)

@@ -20,7 +20,7 @@ for s in $STEPS; do
     $B eval --task pick-and-drop --condition $c --policy $run --out $OUT/resnet18-$s-bc-$c.json > /dev/null
     show $OUT/resnet18-$s-bc-$c.json "resnet18 $s steps, BC, $c:"
     $B eval --task pick-and-drop --condition $c --policy $run --encoder $RUNS/encoder \
-       --density $RUNS/density-pick-and-drop --out $OUT/resnet18-$s-bcr-$c.json > /dev/null
+       --density $RUNS/density-pick-and-drop --blend linear --out $OUT/resnet18-$s-bcr-$c.json > /dev/null
     show $OUT/resnet18-$s-bcr-$c.json "resnet18 $s steps, BC+R, $c:"
   done
 done

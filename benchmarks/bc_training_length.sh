@@ -28,7 +28,7 @@ for name in steps2500-fp32 steps2500-fp32-lr1e-3 steps5000-fp32 steps5000-bf16 s
     for c in nominal perturbed; do
       for who in bc bcr; do
         f=$OUT/$name-$who-$c-seed$s.json; extra=()
-        [ $who = bcr ] && extra=(--encoder $RUNS/encoder --density $RUNS/density-pick-and-drop)
+        [ $who = bcr ] && extra=(--encoder $RUNS/encoder --density $RUNS/density-pick-and-drop --blend linear)
         [ -f $f ] || $B eval --task pick-and-drop --condition $c --episodes 100 --seed $s --policy $OUT/$name \
           "${extra[@]}" --out $f > /dev/null
         show $f "$name $who $c seed $s:"

@@ -113,9 +113,11 @@ def main() -> None:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--magnitude", type=float, default=None,
                    help="push magnitude in m (default: the protocol's); the output name gets -m<cm>cm")
+    p.add_argument("--blend", default="linear", choices=("linear", "tangent"),
+                   help="BC+R's blend (default: the paper's linear one, which the README's numbers here use)")
     a = p.parse_args()
     runs = a.results / "runs"
-    extra = {} if a.bc_only else {"encoder": runs / "encoder", "density": runs / a.density}
+    extra = {} if a.bc_only else {"encoder": runs / "encoder", "density": runs / a.density, "blend": a.blend}
     cfg = EvalConfig(task="pick-and-drop", policy=runs / a.policy, condition=a.condition, episodes=a.episodes,
                      seed=a.seed, workers=a.workers, **extra,
                      **({} if a.magnitude is None else {"perturbation": PerturbationConfig(magnitude=a.magnitude)}))

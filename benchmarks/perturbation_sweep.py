@@ -35,9 +35,12 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--out-dir", type=Path, default=Path("benchmarks/results"))
+    p.add_argument("--blend", default="linear", choices=("linear", "tangent"),
+                   help="BC+R's blend (default: the paper's linear one, which the README's numbers here use)")
     a = p.parse_args()
     runs = a.results / "runs"
-    methods = {"BC": {}, "BC+R": {"encoder": runs / "encoder", "density": runs / "density-pick-and-drop"}}
+    methods = {"BC": {}, "BC+R": {"encoder": runs / "encoder", "density": runs / "density-pick-and-drop",
+                                "blend": a.blend}}
     rows: list[dict] = []
     for m in a.magnitudes:
         for name, kw in methods.items():

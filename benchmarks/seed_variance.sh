@@ -19,13 +19,13 @@ for s in $SEEDS; do
     $B train policy --data $R/data/pick-and-drop.hdf5 --out $R/seeds/bc-s$s --seed $s --overwrite
     for c in nominal perturbed; do
       ev bc-s$s $c --policy $R/seeds/bc-s$s
-      ev bcr-bc-s$s $c --policy $R/seeds/bc-s$s --encoder $R/runs/encoder --density $R/runs/density-pick-and-drop
+      ev bcr-bc-s$s $c --policy $R/seeds/bc-s$s --encoder $R/runs/encoder --density $R/runs/density-pick-and-drop --blend linear
     done
   else
     $B train density --data $R/data/pick-and-drop.hdf5 --encoder $R/runs/encoder --out $R/seeds/density-s$s \
       --seed $s --overwrite
     for c in nominal perturbed; do
-      ev bcr-density-s$s $c --policy $R/runs/bc-pick-and-drop --encoder $R/runs/encoder --density $R/seeds/density-s$s
+      ev bcr-density-s$s $c --policy $R/runs/bc-pick-and-drop --encoder $R/runs/encoder --density $R/seeds/density-s$s --blend linear
     done
   fi
 done

@@ -30,7 +30,7 @@ both() {  # label, policy, seed, condition tag, eval flags... (a cell whose JSON
   local o=$OUT/evals/s$s-$label-$tag
   [ -f $o-bc.json ] || $B eval --task $TASK --policy $pol --seed $s "$@" --out $o-bc.json > /dev/null
   show $o-bc.json "seed $s $label $tag BC:"
-  [ -f $o-bcr.json ] || $B eval --task $TASK --policy $pol $DEN --seed $s "$@" --out $o-bcr.json > /dev/null
+  [ -f $o-bcr.json ] || $B eval --task $TASK --policy $pol $DEN --blend linear --seed $s "$@" --out $o-bcr.json > /dev/null
   show $o-bcr.json "seed $s $label $tag BC+R:"
   if [ $TANGENT = 1 ] && [[ $tag = nominal || $tag = perturbed ]]; then
     [ -f $o-bcr-tangent.json ] || $B eval --task $TASK --policy $pol $DEN --blend tangent --seed $s "$@" \
@@ -67,7 +67,7 @@ for k in $(seq 1 $ROUNDS); do
   name=round$k; cap=()
   if [ -n "$CAP" ] && [ $k -ge 2 ]; then name=round$k-cap$CAP; cap=(--max-kept $CAP); fi
   next=$OUT/data/$TASK+$name.hdf5
-  [ -f $next ] || $B collect rollouts --task $TASK --condition $COLLECT --policy $policy $DEN --demos $data \
+  [ -f $next ] || $B collect rollouts --task $TASK --condition $COLLECT --policy $policy $DEN --blend linear --demos $data \
     --episodes 400 --seed $((99 + k)) "${cap[@]}" --out $next
   data=$next; policy=$OUT/runs/bc-$name
   train $data $policy

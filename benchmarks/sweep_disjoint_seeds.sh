@@ -14,7 +14,7 @@ ev() {  # ev NAME TASK CONDITION ARGS...
   $B eval --task $task --condition $c --episodes 100 --seed 1 --out $OUT/$name.json "$@" > /dev/null
   show $OUT/$name.json "$name"
 }
-BCR="--encoder $RUNS/encoder --density $RUNS/density-pick-and-drop"
+BCR="--encoder $RUNS/encoder --density $RUNS/density-pick-and-drop --blend linear"  # the paper's blend, as measured
 if [ "$WHAT" = release ]; then
   for t in 0.43 0.52 0.6 0.7; do
     ev release-$t-bc pick-and-drop nominal --policy $RUNS/bc-pick-and-drop --release-threshold $t
@@ -27,6 +27,6 @@ else
   ev push-bc push nominal --policy $RUNS/bc-push
   for t in 0.5 1.0 2.0; do
     for c in nominal perturbed; do ev tau-$t-$c pick-and-drop $c --policy $RUNS/bc-pick-and-drop --tau $t $BCR; done
-    ev tau-$t-push push nominal --policy $RUNS/bc-push --tau $t --encoder $RUNS/encoder --density $RUNS/density-push
+    ev tau-$t-push push nominal --policy $RUNS/bc-push --tau $t --encoder $RUNS/encoder --density $RUNS/density-push --blend linear
   done
 fi

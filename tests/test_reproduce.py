@@ -10,7 +10,7 @@ def test_reproduce_smoke_end_to_end(tmp_path):
     md = (out / "results.md").read_text()
     # Tables parse: every row of Table I has 7 cells, and every cell with a rate has an interval.
     rows = [line for line in md.splitlines() if line.startswith("| ") and "%" in line]
-    assert len(rows) >= 13
+    assert len(rows) >= 18  # 13 cells of the paper's tables + 5 of BC+R tangent
     for line in rows:
         for cell in line.strip("|").split("|"):
             m = re.fullmatch(r"\s*(\d+)% \[(\d+), (\d+)\]\s*", cell)
@@ -18,7 +18,9 @@ def test_reproduce_smoke_end_to_end(tmp_path):
                 rate, lo, hi = map(int, m.groups())
                 assert lo <= rate <= hi
     res = json.loads((out / "results.json").read_text())
-    assert len(res["cells"]) == 13 and res["encoder"]["datasets"]
+    assert len(res["cells"]) == 18 and res["encoder"]["datasets"]
+    tangent = [c for c in res["cells"] if c["method"] == "BC+R tangent"]
+    assert len(tangent) == 5 and "BC+R tangent" in md and "paper's method" in md
     for rel in res["figures"].values():
         assert (out / rel).stat().st_size > 0
     assert {"latent_map", "density_slice", "success_bars", "traces_perturbed"} <= set(res["figures"])
@@ -38,7 +40,7 @@ def test_reproduce_with_a_density_ensemble_and_the_tangent_blend(tmp_path, monke
 
     # the smoke preset with paper-ensemble's method: 2 density seeds averaged, tangent blend
     monkeypatch.setitem(reproduce.PRESETS, "smoke", replace(reproduce.PRESETS["smoke"], density_seeds=2, blend="tangent",
-                                                           videos=0))
+                                                           extra_blends=(), videos=0))
     out = tmp_path / "results"
     assert main(["reproduce", "--preset", "smoke", "--out", str(out)]) == 0
     for task in ("pick-and-drop", "push"):

@@ -39,6 +39,7 @@ def _paper(paper, task, row, method, metric) -> str:
 
 def write_report(out: Path, cfg, results: dict, paper: dict, diag: dict, density_nll: dict, calib: dict,
                  figs: dict[str, str], wall: float, stage_wall: dict[str, float], method_note: str = "") -> None:
+    methods = list(dict.fromkeys(m for (_, _, m) in results))  # as evaluated: BC, BC+R, BC+R <blend>..., expert
     lines = [f"# b2m reproduction (preset `{cfg.preset}`, seed {cfg.seed})", "",
              *([method_note, ""] if method_note else []),
              "Ours: simulated MuJoCo tabletop, success rate with its 95% Wilson interval over "
@@ -50,7 +51,7 @@ def write_report(out: Path, cfg, results: dict, paper: dict, diag: dict, density
              "| condition | model | grasp (ours) | drop (ours) | grasp (paper) | drop (paper) | drop on solved seeds (ours) |",
              "|---|---|---|---|---|---|---|"]
     for row in ROW_TITLES:
-        for method in ("BC", "BC+R", "expert"):
+        for method in methods:
             s = results.get(("pick-and-drop", row, method))
             if s is None:
                 continue
@@ -60,7 +61,7 @@ def write_report(out: Path, cfg, results: dict, paper: dict, diag: dict, density
                          f"{_paper(paper, 'pick-and-drop', row, method, 'drop')} | "
                          f"{_solved(s)} |")
     lines += ["", "## Table II: push", "", "| model | complete (ours) | complete (paper) |", "|---|---|---|"]
-    for method in ("BC", "BC+R", "expert"):
+    for method in methods:
         s = results.get(("push", "nominal", method))
         if s is not None:
             lines.append(f"| {method} | {_cell(s['rates']['complete'])} | {_paper(paper, 'push', 'nominal', method, 'complete')} |")

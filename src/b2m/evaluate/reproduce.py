@@ -46,7 +46,9 @@ class Preset:
     policy_backbone: str = "cnn"
     policy_precision: str = "auto"  # as `b2m train policy --precision`
     density_seeds: int = 1  # > 1: that many density seeds per task, averaged by `b2m ensemble`
-    blend: str = "linear"  # BC+R's blend, as in `b2m eval --blend`
+    blend: str = "linear"  # BC+R's blend, as in `b2m eval --blend`: the paper's, so that BC+R is the paper's method
+    # More BC+R rows, the same density with another blend each ("BC+R tangent"): b2m's blend beside the paper's.
+    extra_blends: tuple[str, ...] = ("tangent",)
 
 
 PRESETS = {
@@ -54,7 +56,8 @@ PRESETS = {
     # The paper's BC backbone. 1250 steps of ResNet18 take ~11 min per BC here in fp32, as measured in the README.
     "paper-resnet18": Preset(6, 800, 120, 60, 3000, 1250, 4000, 100, policy_backbone="resnet18", policy_precision="fp32"),
     # b2m's best measured recovery (README, "A density ensemble"): 3 density seeds per task and the tangent blend.
-    "paper-ensemble": Preset(6, 800, 120, 60, 3000, 5000, 4000, 100, density_seeds=3, blend="tangent"),
+    "paper-ensemble": Preset(6, 800, 120, 60, 3000, 5000, 4000, 100, density_seeds=3, blend="tangent",
+                             extra_blends=()),
     "quick": Preset(6, 300, 40, 20, 400, 400, 400, 20, eval_every=100),  # 4.0 min measured on 2 cores (2026-12-13)
     "smoke": Preset(2, 30, 3, 2, 6, 6, 6, 2, batch_size=8, eval_every=6, videos=1),
 }
@@ -148,15 +151,22 @@ class Pipeline:
     def density_stage(self, task: str) -> str:
         return f"ensemble density-{task}" if self.p.density_seeds > 1 else f"train density-{task}"
 
+    def methods(self) -> tuple[str, ...]:
+        """The policies of every row: BC, BC+R (the preset's blend), one BC+R per extra blend."""
+        return ("BC", "BC+R", *(f"BC+R {b}" for b in self.p.extra_blends))
+
+    def blend_of(self, method: str) -> str:
+        return method.split(" ", 1)[1] if " " in method else self.p.blend
+
     def cells(self) -> list[tuple[str, str, str, str]]:
         """(task, row, method, condition) for every evaluated cell."""
         out = []
         for cond in ("nominal", "perturbed"):
-            for m in ("BC", "BC+R", "expert"):
+            for m in (*self.methods(), "expert"):
                 out.append(("pick-and-drop", cond, m, cond))
-            for m in ("BC", "BC+R"):
+            for m in self.methods():
                 out.append(("pick-and-drop", f"shifted-{cond}", m, cond))
-        for m in ("BC", "BC+R", "expert"):
+        for m in (*self.methods(), "expert"):
             out.append(("push", "nominal", m, "nominal"))
         return out
 
@@ -165,11 +175,11 @@ class Pipeline:
         bc = r / (f"bc-{task}" + ("-shift1" if row.startswith("shifted") else ""))
         kw: dict[str, Any] = dict(task=task, condition=cond, episodes=self.p.eval_episodes, seed=self.cfg.seed,
                                   workers=self.cfg.workers, record=record,
-                                  out=self.out / "evals" / f"{task}-{row}-{method.replace('+', 'p')}.json")
+                                  out=self.out / "evals" / f"{task}-{row}-{method.replace('+', 'p').replace(' ', '-')}.json")
         if method == "expert":
             return C.EvalConfig(expert=True, **kw)
-        if method == "BC+R":
-            kw.update(encoder=r / "encoder", density=self.density_run(task), blend=self.p.blend)
+        if method.startswith("BC+R"):
+            kw.update(encoder=r / "encoder", density=self.density_run(task), blend=self.blend_of(method))
         if cond == "perturbed":  # also report the rates over the seeds this policy solved nominally
             kw["solved_by"] = self.out / "evals" / f"{task}-{row.replace('perturbed', 'nominal')}-BC.json"
         return C.EvalConfig(policy=bc, **kw)
@@ -185,7 +195,7 @@ class Pipeline:
                 manifolds[task] = manifold_points(ds)
         results, self.recorded = {}, {}
         for task, row, method, cond in self.cells():
-            rec = self.p.videos if (cond == "perturbed" and method != "expert") else 0
+            rec = self.p.videos if (cond == "perturbed" and method in ("BC", "BC+R")) else 0  # the videos' two rows
             ec = self.eval_cfg(task, row, method, cond, record=rec)
             deps = ("train encoder", self.density_stage(task),
                     f"train bc-{task}" + ("-shift1" if row.startswith("shifted") else ""), f"collect {task}")
@@ -271,11 +281,18 @@ class Pipeline:
         metrics = {t: json.loads((self.density_run(t) / "metrics.json").read_text()) for t in tasks}
         dens = {t: m["best_valid"] if "best_valid" in m else m["valid_nll"] for t, m in metrics.items()}  # ensemble: valid_nll
         calib = {t: json.loads((self.density_run(t) / "config.json").read_text())["calibration"] for t in tasks}
-        note = ""
+        notes = []
         if self.p.density_seeds > 1 or self.p.blend != "linear":
-            note = (f"**BC+R here is b2m's variant, not the paper's:** the density is the mean of {self.p.density_seeds} "
-                    f"density seeds (`b2m ensemble`) and the blend is `{self.p.blend}`; the paper's BC+R has one "
-                    "density and the linear blend (preset `paper`).")
+            notes.append(f"**BC+R here is b2m's variant, not the paper's:** the density is the mean of "
+                         f"{self.p.density_seeds} density seeds (`b2m ensemble`) and the blend is `{self.p.blend}`; the "
+                         "paper's BC+R has one density and the linear blend (preset `paper`).")
+        else:
+            notes.append("BC+R is the paper's method (pi_R and the gate in the authors' code's forms): one density and the linear blend "
+                         "`rho_bar * pi + (1 - rho_bar) * pi_R` (`b2m eval --blend linear`).")
+        for b in self.p.extra_blends:
+            notes.append(f"BC+R {b} is the same BC, encoder and density with the `{b}` blend"
+                         + (" (b2m's own, not the paper's: `b2m eval --blend tangent`; see the README)." if b == "tangent" else "."))
+        note = " ".join(notes)
         write_report(self.out, self.cfg, results, PAPER, diag, dens, calib, figs, wall, self.stage_wall, note)
 
 
