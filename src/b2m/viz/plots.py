@@ -10,6 +10,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+from matplotlib.patches import Patch
 import numpy as np
 import torch
 
@@ -110,8 +111,14 @@ def success_bars(rows: list[dict[str, Any]], path: Path) -> Path:
     rates = np.array([r["rate"] for r in rows]) * 100
     lo = rates - np.array([r["ci95"][0] for r in rows]) * 100  # wilson() is exact at 0/n and n/n, so never < 0
     hi = np.array([r["ci95"][1] for r in rows]) * 100 - rates
-    colors = ["tab:red" if r["label"].endswith("BC") else "tab:blue" if "+R" in r["label"] else "0.5" for r in rows]
-    ax.bar(x, rates, yerr=[lo, hi], capsize=3, color=colors)
+    def kind(label: str) -> str:  # labels end with the method: BC, BC+R, BC+R <blend> or expert
+        return "BC" if label.endswith("BC") else "BC+R" if label.endswith("BC+R") else \
+            "BC+R, other blend" if "BC+R " in label else "demonstrator"
+    palette = {"BC": "tab:red", "BC+R": "tab:blue", "BC+R, other blend": "tab:purple", "demonstrator": "0.5"}
+    kinds = [kind(r["label"]) for r in rows]
+    ax.bar(x, rates, yerr=[lo, hi], capsize=3, color=[palette[k] for k in kinds])
+    ax.legend(handles=[Patch(color=palette[k], label=k) for k in palette if k in kinds], fontsize=8, ncol=4,
+              loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)  # above the axes: bars reach 100%
     ax.set_xticks(x, [r["label"] for r in rows], rotation=60, ha="right", fontsize=8)
     ax.set_ylabel("success % (95% Wilson CI)")
     ax.set_ylim(0, 105)
