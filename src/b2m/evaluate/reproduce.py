@@ -58,7 +58,8 @@ PRESETS = {
     # b2m's best measured recovery (README, "A density ensemble"): 3 density seeds per task and the tangent blend.
     "paper-ensemble": Preset(6, 800, 120, 60, 3000, 5000, 4000, 100, density_seeds=3, blend="tangent",
                              extra_blends=()),
-    "quick": Preset(6, 300, 40, 20, 400, 400, 400, 20, eval_every=100),  # 4.0 min measured on 2 cores (2026-12-13)
+    # Measured: 4.0 min (13 cells, 2 Intel cores with AMX) and 8.3 min (18 cells, 2 AMD cores without AMX).
+    "quick": Preset(6, 300, 40, 20, 400, 400, 400, 20, eval_every=100),
     "smoke": Preset(2, 30, 3, 2, 6, 6, 6, 2, batch_size=8, eval_every=6, videos=1),
 }
 
@@ -155,6 +156,10 @@ class Pipeline:
         """The policies of every row: BC, BC+R (the preset's blend), one BC+R per extra blend."""
         return ("BC", "BC+R", *(f"BC+R {b}" for b in self.p.extra_blends))
 
+    @staticmethod
+    def slug(method: str) -> str:
+        return method.replace("+", "p").replace(" ", "-")  # BC+R tangent -> BCpR-tangent
+
     def blend_of(self, method: str) -> str:
         return method.split(" ", 1)[1] if " " in method else self.p.blend
 
@@ -175,7 +180,7 @@ class Pipeline:
         bc = r / (f"bc-{task}" + ("-shift1" if row.startswith("shifted") else ""))
         kw: dict[str, Any] = dict(task=task, condition=cond, episodes=self.p.eval_episodes, seed=self.cfg.seed,
                                   workers=self.cfg.workers, record=record,
-                                  out=self.out / "evals" / f"{task}-{row}-{method.replace('+', 'p').replace(' ', '-')}.json")
+                                  out=self.out / "evals" / f"{task}-{row}-{self.slug(method)}.json")
         if method == "expert":
             return C.EvalConfig(expert=True, **kw)
         if method.startswith("BC+R"):
@@ -287,11 +292,11 @@ class Pipeline:
                          f"{self.p.density_seeds} density seeds (`b2m ensemble`) and the blend is `{self.p.blend}`; the "
                          "paper's BC+R has one density and the linear blend (preset `paper`).")
         else:
-            notes.append("BC+R is the paper's method (pi_R and the gate in the authors' code's forms): one density and the linear blend "
-                         "`rho_bar * pi + (1 - rho_bar) * pi_R` (`b2m eval --blend linear`).")
+            notes.append("BC+R is the paper's method (pi_R and the gate in the authors' code's forms): one density "
+                         "and the linear blend `rho_bar * pi + (1 - rho_bar) * pi_R` (`b2m eval --blend linear`).")
         for b in self.p.extra_blends:
-            notes.append(f"BC+R {b} is the same BC, encoder and density with the `{b}` blend"
-                         + (" (b2m's own, not the paper's: `b2m eval --blend tangent`; see the README)." if b == "tangent" else "."))
+            own = " (b2m's own, not the paper's: `b2m eval --blend tangent`; see the README)" if b == "tangent" else ""
+            notes.append(f"BC+R {b} is the same BC, encoder and density with the `{b}` blend{own}.")
         note = " ".join(notes)
         write_report(self.out, self.cfg, results, PAPER, diag, dens, calib, figs, wall, self.stage_wall, note)
 
