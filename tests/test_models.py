@@ -270,8 +270,10 @@ def test_encoder_learns_equivariance_on_dots():
             return float(equivariance_loss(enc(x), enc(x2), act))
 
     before = residual()
-    for _ in range(300):
-        loss = equivariance_loss(enc(x), enc(x2), act)
+    g = torch.Generator().manual_seed(0)
+    for _ in range(200):  # minibatches of 32 pairs: full-batch steps cost ~8x more for the same result
+        i = torch.randperm(len(act), generator=g)[:32]
+        loss = equivariance_loss(enc(x[i]), enc(x2[i]), act[i])
         opt.zero_grad()
         loss.backward()
         opt.step()
