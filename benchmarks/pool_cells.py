@@ -5,7 +5,7 @@
 
 Each --group starts with its label. `--metric` is the rate to pool ('drop' or 'grasp' for
 pick-and-drop, 'complete' for push; 'auto' takes 'drop' if present, else 'complete'). Refuses to pool JSONs whose
-episode seeds overlap (the same evaluation seed given twice) or whose task or condition differ.
+evaluation seeds repeat or whose task or condition differ.
 """
 
 from __future__ import annotations
@@ -19,8 +19,7 @@ from b2m.evaluate.rollout import wilson
 
 
 def pool(files: list[Path], metric: str) -> dict:
-    ks, ns, keys = 0, 0, set()
-    seeds, first = [], None
+    ks, ns, seeds, first = 0, 0, [], None
     for f in files:
         d = json.loads(Path(f).read_text())
         cfg = d["config"]
@@ -32,11 +31,11 @@ def pool(files: list[Path], metric: str) -> dict:
             raise SystemExit(f"{f}: evaluation seed {cfg['seed']} is already in this group")
         seeds.append(cfg["seed"])
         m = metric if metric != "auto" else ("drop" if "drop" in d["rates"] else "complete")
-        r = d["rates"][m]
-        ks, ns = ks + r["successes"], ns + d["episodes"]
-        keys.add(m)
+        if m not in d["rates"]:
+            raise SystemExit(f"{f} has no rate {m!r}; it has {', '.join(d['rates'])}")
+        ks, ns = ks + d["rates"][m]["successes"], ns + d["episodes"]
     lo, hi = wilson(ks, ns)
-    return {"metric": "/".join(sorted(keys)), "seeds": seeds, "successes": ks, "episodes": ns,
+    return {"metric": m, "seeds": seeds, "successes": ks, "episodes": ns,
             "rate": ks / ns, "ci95": [lo, hi]}
 
 

@@ -56,8 +56,7 @@ PRESETS = {
     # The paper's BC backbone. 1250 steps of ResNet18 take ~11 min per BC here in fp32, as measured in the README.
     "paper-resnet18": Preset(6, 800, 120, 60, 3000, 1250, 4000, 100, policy_backbone="resnet18", policy_precision="fp32"),
     # b2m's best measured recovery (README, "A density ensemble"): 3 density seeds per task and the tangent blend.
-    "paper-ensemble": Preset(6, 800, 120, 60, 3000, 5000, 4000, 100, density_seeds=3, blend="tangent",
-                             extra_blends=()),
+    "paper-ensemble": Preset(6, 800, 120, 60, 3000, 5000, 4000, 100, density_seeds=3, blend="tangent"),
     # Measured: 4.0 min (13 cells, 2 Intel cores with AMX) and 8.3 min (18 cells, 2 AMD cores without AMX).
     "quick": Preset(6, 300, 40, 20, 400, 400, 400, 20, eval_every=100),
     "smoke": Preset(2, 30, 3, 2, 6, 6, 6, 2, batch_size=8, eval_every=6, videos=1),
@@ -153,8 +152,8 @@ class Pipeline:
         return f"ensemble density-{task}" if self.p.density_seeds > 1 else f"train density-{task}"
 
     def methods(self) -> tuple[str, ...]:
-        """The policies of every row: BC, BC+R (the preset's blend), one BC+R per extra blend."""
-        return ("BC", "BC+R", *(f"BC+R {b}" for b in self.p.extra_blends))
+        """The policies of every row: BC, BC+R (the preset's blend), one BC+R per other extra blend."""
+        return ("BC", "BC+R", *(f"BC+R {b}" for b in self.p.extra_blends if b != self.p.blend))
 
     @staticmethod
     def slug(method: str) -> str:
@@ -294,7 +293,7 @@ class Pipeline:
         else:
             notes.append("BC+R is the paper's method (pi_R and the gate in the authors' code's forms): one density "
                          "and the linear blend `rho_bar * pi + (1 - rho_bar) * pi_R` (`b2m eval --blend linear`).")
-        for b in self.p.extra_blends:
+        for b in (m.split(" ", 1)[1] for m in self.methods() if " " in m):
             own = " (b2m's own, not the paper's: `b2m eval --blend tangent`; see the README)" if b == "tangent" else ""
             notes.append(f"BC+R {b} is the same BC, encoder and density with the `{b}` blend{own}.")
         note = " ".join(notes)
