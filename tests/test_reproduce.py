@@ -27,10 +27,12 @@ def test_reproduce_smoke_end_to_end(tmp_path):
     assert any(k.startswith("video_") for k in res["figures"])
     log = (out / "run.log").read_text()
     assert "torch" in log and "seed=0" in log
-    # A rerun skips every finished stage.
-    assert main(["reproduce", "--preset", "smoke", "--out", str(out)]) == 0
-    log2 = (out / "run.log").read_text()[len(log):]
+    # A rerun skips every finished stage, also after the folder is moved and with other --workers.
+    moved = out.rename(tmp_path / "moved")
+    assert main(["reproduce", "--preset", "smoke", "--out", str(moved), "--workers", "1"]) == 0
+    log2 = (moved / "run.log").read_text()[len(log):]
     assert "[run]" not in log2 and log2.count("[cached]") >= 20
+    assert json.loads((moved / "results.json").read_text())["cells"] == res["cells"]
 
 
 def test_reproduce_with_a_density_ensemble_and_the_tangent_blend(tmp_path, monkeypatch):

@@ -12,7 +12,7 @@ import hashlib
 import json
 import platform
 import time
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -82,7 +82,7 @@ class Pipeline:
 
     def stage(self, name: str, output: Path, cfg: Any, fn: Callable[[], Any], deps: tuple[str, ...] = ()) -> str:
         """Run ``fn`` unless ``output`` was made by the same config (and the same upstream stages)."""
-        body = json.dumps({"config": C.to_json_dict(cfg), "deps": [self.hashes[d] for d in deps],
+        body = json.dumps({"config": self.portable(cfg), "deps": [self.hashes[d] for d in deps],
                            "version": b2m.__version__}, sort_keys=True, default=str)
         h = hashlib.sha256(body.encode()).hexdigest()[:16]
         marker = output.with_name(output.name + ".stage.json")
@@ -100,6 +100,29 @@ class Pipeline:
             self.log(f"[done]   {name} in {self.stage_wall[name]:.1f} s")
         self.hashes[name] = h
         return h
+
+    def portable(self, cfg: Any) -> dict[str, Any]:
+        """``cfg`` as hashed: paths inside the output folder relative to it, and no worker count.
+
+        So a results folder that is moved, copied or spelt differently (``results`` against
+        ``./results``) keeps its finished stages, and so does a rerun with other ``--workers``
+        (which never changes an evaluation's results; a test checks it).
+        """
+        root = self.out.resolve()
+
+        def conv(v: Any) -> Any:
+            if isinstance(v, Path):
+                try:
+                    return "<out>/" + Path(v).resolve().relative_to(root).as_posix()
+                except ValueError:  # outside the output folder: kept as given
+                    return str(v)
+            if isinstance(v, dict):
+                return {k: conv(x) for k, x in v.items() if k != "workers"}
+            if isinstance(v, (list, tuple)):
+                return [conv(x) for x in v]
+            return v
+
+        return conv(asdict(cfg))
 
     # ------------------------------------------------------------------ stages
     def collect(self) -> None:
