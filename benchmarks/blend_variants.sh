@@ -5,20 +5,25 @@
 # `--blend linear` and `--blend tangent` on the runs of a `b2m reproduce` folder: pick-and-drop nominal and
 # perturbed, the shifted-action BC nominal and perturbed, push nominal; 100 episodes each. BC alone is run
 # on the same seeds for reference. Eval JSONs land in <results>/blend/; prints one line per cell.
+# Environment: BLENDS (default "linear tangent"); DENSITY_SUFFIX, appended to the density run's name
+# ("-ensemble" for a `--preset paper-ensemble` folder, whose BC+R uses density-<task>-ensemble):
+#   BLENDS=tangent DENSITY_SUFFIX=-ensemble bash benchmarks/blend_variants.sh results-ensemble 1 2
 set -euo pipefail
 R=${1:-results}; shift || true
 SEEDS=${*:-1 2}
+BLENDS=${BLENDS:-linear tangent}; SUFFIX=${DENSITY_SUFFIX:-}
 export MUJOCO_GL=egl
 B=.venv/bin/b2m; RUNS=$R/runs; OUT=$R/blend; mkdir -p $OUT
 source benchmarks/common.sh
 cell() {  # seed, label, task, policy, density, condition
-  local s=$1 label=$2 task=$3 pol=$4 den=$5 c=$6
+  local s=$1 label=$2 task=$3 pol=$4 den=$5$SUFFIX c=$6 tag=${SUFFIX#-}
   $B eval --task $task --condition $c --policy $RUNS/$pol --seed $s --out $OUT/s$s-$label-bc.json > /dev/null
   show $OUT/s$s-$label-bc.json "seed $s $label BC:"
-  for blend in linear tangent; do
+  for blend in $BLENDS; do
+    local f=$OUT/s$s-$label-$blend${tag:+-$tag}.json
     $B eval --task $task --condition $c --policy $RUNS/$pol --encoder $RUNS/encoder --density $RUNS/$den \
-       --blend $blend --seed $s --out $OUT/s$s-$label-$blend.json > /dev/null
-    show $OUT/s$s-$label-$blend.json "seed $s $label BC+R $blend:"
+       --blend $blend --seed $s --out $f > /dev/null
+    show $f "seed $s $label BC+R $blend${tag:+ $tag}:"
   done
 }
 for s in $SEEDS; do

@@ -78,6 +78,25 @@ def test_three_phase_density_trains_and_acts(runs, tiny_demos, tmp_path):
         obs, *_ = env.step(action)
 
 
+def test_mean_image_density_stores_its_o0_mean_and_acts(runs, tiny_demos, tmp_path):
+    from b2m.data import open_dataset
+
+    enc, bc, _ = runs
+    den = tmp_path / "den-mi"
+    assert main(["train", "density", "--data", str(tiny_demos), "--encoder", str(enc), "--out", str(den),
+                 "--steps", "4", "--eval-every", "2", "--batch-size", "16", "--o0-mean-image"]) == 0
+    policy = b2m.load_policy(bc, encoder=enc, density=den)
+    assert policy.density.cfg.o0_mean_image
+    with open_dataset(tiny_demos) as ds:  # the buffer is the mean of the training episodes' first images
+        firsts = np.stack([ep.image[0] for ep in ds.iter_episodes(ds.train)]).astype(np.float64) / 255
+    np.testing.assert_allclose(policy.density.o0_mean[0].permute(1, 2, 0).numpy(), firsts.mean(0), atol=1e-5)
+    env = make_env("pick-and-drop")
+    obs, _ = env.reset(seed=0)
+    policy.reset(obs)
+    action, info = policy.act(obs)
+    assert env.action_space.contains(action) and np.isfinite(info["log_rho"])
+
+
 def test_resume_continues_to_more_steps(runs, tiny_demos, tmp_path):
     out = tmp_path / "bc"
     args = ["train", "policy", "--data", str(tiny_demos), "--out", str(out), "--eval-every", "5", "--batch-size", "8"]

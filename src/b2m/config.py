@@ -278,6 +278,10 @@ class TrainDensityConfig:
     phases: int = 2
     """Gripper contexts of the density: 2 = open / closed (the paper's); 3 = open before the first close / closed /
     open after a release (b2m's variant: the frames after a release no longer count for the open gripper's approach)."""
+    o0_mean_image: bool = False
+    """Centre o_0 on the per-pixel mean of the training first images instead of on 0.5 (b2m's variant, not the
+    default: the MDN learns to read o_0 on more seeds, with a better valid NLL and AUROC, but it rescued about
+    half as many perturbed episodes; see the README, "A density that reads o_0 sooner")."""
     calibration_quantile: float = 0.05
     """eps is calibrated as this quantile of log rho over held-out demonstration latents."""
     eval_every: int = 250

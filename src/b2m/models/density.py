@@ -43,6 +43,8 @@ class DensityConfig:
     """Build the auxiliary deconvolution decoder of o_0."""
     phases: int = 2
     """Gripper contexts: 2 = the gripper state (the paper's); 3 = open before the first close, closed, open after."""
+    o0_mean_image: bool = False
+    """Centre o_0 on the per-pixel mean of the training first images (b2m's) instead of on 0.5 (see TrainDensityConfig)."""
 
     def __post_init__(self) -> None:
         if self.phases not in (2, 3):
@@ -84,13 +86,22 @@ class DensityNet(nn.Module):
         # ELU + 1 variance head starts near 1. Fitted on training latents, saved with the weights.
         self.register_buffer("z_mean", torch.zeros(cfg.latent_dim))
         self.register_buffer("z_scale", torch.ones(()))
+        if cfg.o0_mean_image:
+            # The first images of one task differ only where the object (and target) stand: minus
+            # their mean, what is left is mostly the object, which is what the density must read.
+            self.register_buffer("o0_mean", torch.full((1, 3, cfg.image_size, cfg.image_size), 0.5))
 
-    def set_normalizer(self, z: torch.Tensor) -> None:
+    def set_normalizer(self, z: torch.Tensor, o0: torch.Tensor | None = None) -> None:
+        """z: (N, 3) training latents; o0: (M, 3, H, W) training first images (read with ``o0_mean_image``)."""
         self.z_mean.copy_(z.mean(0))
         self.z_scale.copy_(z.std(0).mean().clamp_min(1e-4))
+        if self.cfg.o0_mean_image:
+            if o0 is None:
+                raise ValueError("o0_mean_image needs the training first images: set_normalizer(z, o0)")
+            self.o0_mean.copy_(o0.mean(0, keepdim=True))
 
     def features(self, o0: torch.Tensor) -> torch.Tensor:
-        return self.trunk(o0 - 0.5)  # (B, C, s, s)
+        return self.trunk(o0 - (self.o0_mean if self.cfg.o0_mean_image else 0.5))  # (B, C, s, s)
 
     def context_features(self, g: torch.Tensor) -> torch.Tensor:
         """(B,) gripper contexts -> (B, phases - 1): g itself for 2 phases, indicators of contexts 1 and 2 for 3."""
