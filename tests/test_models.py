@@ -120,6 +120,15 @@ def test_density_ensemble_is_the_mean_of_its_members():
     assert recon is None and torch.allclose(ens.log_prob(mix, z), want, atol=1e-9)
 
 
+def test_ensemble_warns_of_members_far_below_the_best():
+    from b2m.train.density import weak_members
+
+    # the AMD run's pick-and-drop seeds: two never learned to read o_0
+    lines = weak_members(["s0", "s1", "s2", "s3"], [-7.186, -5.815, -6.259, -6.890])
+    assert [line.split(":")[1].strip() for line in lines] == ["s1", "s2"]
+    assert weak_members(["a", "b", "c"], [-7.10, -6.86, -6.86]) == []  # the Intel run's members
+
+
 def test_autograd_gradient_matches_finite_differences():
     net, mix = _toy_density()
     z = torch.tensor([0.05, -0.02, 0.03], dtype=torch.float64, requires_grad=True)

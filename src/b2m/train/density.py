@@ -7,6 +7,7 @@ the run's config.json under ``calibration``.
 
 from __future__ import annotations
 
+import sys
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -116,6 +117,19 @@ def run(cfg: TrainDensityConfig) -> dict[str, Any]:
     return {**metrics, "calibration": calib}
 
 
+def weak_members(runs, member_nll: list[float], gap: float = 0.5) -> list[str]:
+    """A warning for each member whose valid NLL is more than ``gap`` nats worse than the best member's.
+
+    Such a member has usually not learned to read o_0 (its NLL stays near the marginal's), and it
+    blurs the average: on the AMD machine's models an ensemble with two of them rescued 30% of
+    the perturbed episodes, the best three of five seeds by valid NLL 36% (README, "Choosing the members").
+    """
+    best = min(member_nll)
+    return [f"warning: {run}: valid NLL {v:.3f} is {v - best:.2f} nats worse than the best member's ({best:.3f}); "
+            "it may not have learned to read o_0. Consider training another seed in its place"
+            for run, v in zip(runs, member_nll) if v - best > gap]
+
+
 def run_ensemble(cfg: EnsembleDensityConfig) -> dict[str, Any]:
     """``b2m ensemble``: K density runs as one run folder, its eps calibrated afresh."""
     set_threads()
@@ -159,4 +173,6 @@ def run_ensemble(cfg: EnsembleDensityConfig) -> dict[str, Any]:
     write_json(Path(cfg.out) / "metrics.json", {"valid_nll": nll, "member_valid_nll": member_nll})
     print(f"density ensemble of {len(members)}: valid NLL {nll:.3f} (members {', '.join(f'{v:.3f}' for v in member_nll)}); "
           f"eps = {calib['eps_log']:.3f} (q = {cfg.calibration_quantile})")
+    for line in weak_members(cfg.members, member_nll):
+        print(line, file=sys.stderr)
     return {"valid_nll": nll, "member_valid_nll": member_nll, "calibration": calib}
