@@ -16,11 +16,7 @@ R=${1:-results}
 export MUJOCO_GL=egl
 B=.venv/bin/b2m; RUNS=$R/runs; OUT=$R/mean-image; mkdir -p $OUT
 source benchmarks/common.sh
-train() {  # task, seed
-  local out=$OUT/density-$1-s$2
-  [ -f $out/model.safetensors ] || $B train density --data $R/data/$1.hdf5 --encoder $RUNS/encoder --out $out \
-      --o0-mean-image --seed $2 --overwrite 2>&1 | tr '\r' '\n' | grep -a "^density:"
-}
+train() { train_density $R/data/$1.hdf5 $RUNS/encoder $OUT/density-$1-s$2 --o0-mean-image --seed $2; }  # task, seed
 for s in 0 1 2; do train pick-and-drop $s; done
 train push 0
 ens=${R%/}-ensemble/runs; defaults=(runs/density-pick-and-drop)

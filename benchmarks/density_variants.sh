@@ -15,11 +15,7 @@ SEEDS=${*:-0 1}
 export MUJOCO_GL=egl
 B=.venv/bin/b2m; RUNS=$R/runs; OUT=$R/density-variants; mkdir -p $OUT $R/seeds
 source benchmarks/common.sh
-train() {  # data, out, extra flags...
-  local data=$1 out=$2; shift 2
-  [ -f $out/model.safetensors ] || $B train density --data $data --encoder $RUNS/encoder --out $out --overwrite "$@" \
-      2>&1 | tr '\r' '\n' | grep -a "^density:"
-}
+train() { local data=$1; shift; train_density $data $RUNS/encoder "$@"; }  # data, out, extra flags...
 for task in pick-and-drop push; do
   seeds=$R/seeds/density-s; [ $task = push ] && seeds=$R/seeds/density-push-s
   for s in 1 2; do train $R/data/$task.hdf5 $seeds$s --seed $s; done

@@ -13,10 +13,7 @@ SEEDS=${*:-0 1 2}
 export MUJOCO_GL=egl
 B=.venv/bin/b2m; RUNS=$R/runs; D=$R/data/pick-and-drop.hdf5; OUT=$R/top3; mkdir -p $OUT
 source benchmarks/common.sh
-for s in 3 4; do
-  [ -f $RUNS/density-pick-and-drop-seed$s/model.safetensors ] || $B train density --data $D --encoder $RUNS/encoder \
-      --out $RUNS/density-pick-and-drop-seed$s --seed $s --overwrite 2>&1 | tr '\r' '\n' | grep -a "^density:"
-done
+for s in 3 4; do train_density $D $RUNS/encoder $RUNS/density-pick-and-drop-seed$s --seed $s; done
 members=$(.venv/bin/python - "$RUNS" <<'EOF'
 import json, sys
 from pathlib import Path

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import tyro
 
@@ -24,12 +24,12 @@ def _check_fraction(name: str, v: float) -> None:
         raise ValueError(f"{name} must be in [0, 1), got {v}")
 
 
-def to_json_dict(cfg: Any) -> dict[str, Any]:
-    """A JSON-ready dict of a config dataclass (paths as strings)."""
+def to_json_dict(cfg: Any, path: Callable[[Path], str] = str) -> dict[str, Any]:
+    """A JSON-ready dict of a config dataclass (paths as ``path(p)``: strings as given by default)."""
 
     def conv(v: Any) -> Any:
         if isinstance(v, Path):
-            return str(v)
+            return path(v)
         if isinstance(v, dict):
             return {k: conv(x) for k, x in v.items()}
         if isinstance(v, (list, tuple)):

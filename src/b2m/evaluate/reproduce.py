@@ -12,7 +12,7 @@ import hashlib
 import json
 import platform
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -110,19 +110,15 @@ class Pipeline:
         """
         root = self.out.resolve()
 
-        def conv(v: Any) -> Any:
-            if isinstance(v, Path):
-                try:
-                    return "<out>/" + Path(v).resolve().relative_to(root).as_posix()
-                except ValueError:  # outside the output folder: kept as given
-                    return str(v)
-            if isinstance(v, dict):
-                return {k: conv(x) for k, x in v.items() if k != "workers"}
-            if isinstance(v, (list, tuple)):
-                return [conv(x) for x in v]
-            return v
+        def rel(p: Path) -> str:
+            try:
+                return "<out>/" + p.resolve().relative_to(root).as_posix()
+            except ValueError:  # outside the output folder: kept as given
+                return str(p)
 
-        return conv(asdict(cfg))
+        d = C.to_json_dict(cfg, path=rel)
+        d.pop("workers", None)
+        return d
 
     # ------------------------------------------------------------------ stages
     def collect(self) -> None:

@@ -81,7 +81,7 @@ def run(cfg: TrainDensityConfig) -> dict[str, Any]:
     z_train, z_valid = encode_all(encoder, train), encode_all(encoder, valid)  # E is frozen
     net = DensityNet(DensityConfig(image_size=size, n_components=cfg.n_components, decoder=cfg.recon_weight > 0,
                                    var_floor=cfg.var_floor, phases=cfg.phases, o0_mean_image=cfg.o0_mean_image))
-    net.set_normalizer(z_train, train.to_float(torch.as_tensor(train.starts)))
+    net.set_normalizer(z_train, train.to_float(torch.as_tensor(train.starts)) if cfg.o0_mean_image else None)
     net = net.to(memory_format=torch.channels_last)
     g_train = contexts(train, cfg.phases)
 
