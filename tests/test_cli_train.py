@@ -140,6 +140,12 @@ def test_resume_refuses_other_data_or_settings(tiny_demos, tiny_push, tmp_path, 
     assert main(args + ["--data", str(tiny_demos), "--lr", "0.01", "--steps", "10", "--resume"]) == 2
     err = capsys.readouterr().err
     assert "--resume would mix them: data (" in err and "lr (0.0003 -> 0.01)" in err
+    # a run from before a field existed ran with its default: still refused
+    cfg = json.loads((out / "config.json").read_text())
+    del cfg["train"]["lr"]
+    (out / "config.json").write_text(json.dumps(cfg))
+    assert main(args + ["--data", str(tiny_demos), "--lr", "0.01", "--steps", "10", "--resume"]) == 2
+    assert "lr (0.0003 -> 0.01)" in capsys.readouterr().err
     assert (out / "last.safetensors").read_bytes() == before  # nothing was trained
 
 
@@ -236,6 +242,11 @@ def test_recovery_wrapper_keeps_the_base_gripper_and_blends_translation(runs):
         rec.blend(obs, [0.0, 0.0, 1.0])
     with pytest.raises(ValueError, match="expected 4 finite numbers"):
         rec.blend(obs, [0.0, np.nan, 0.0, 1.0])
+    with pytest.raises(ValueError, match="one frame is expected"):
+        agent.act({**obs, "image": np.stack([obs["image"]] * 2)})
+    for gripper in (np.array([0.0, 1.0], np.float32), np.array([np.nan], np.float32), 2.0):
+        with pytest.raises(ValueError, match="expected one value, 0 \\(open\\) or 1 \\(closed\\)"):
+            agent.act({**obs, "gripper": gripper})
     with pytest.raises(TypeError, match="neither callable"):
         RecoveryWrapper(object(), rec)
     with pytest.raises(RuntimeError, match="reset"):

@@ -331,6 +331,8 @@ def test_bad_images_are_refused():
     bad[3, 3, 0] = np.nan
     with pytest.raises(ValueError, match="NaN"):
         as_image_batch(bad, 64)
+    with pytest.raises(ValueError, match="divide a 0-255 float image by 255"):
+        as_image_batch(np.full((64, 64, 3), 200.0, np.float32), 64)
 
 
 def test_bad_run_folders(tmp_path):

@@ -25,6 +25,10 @@ def as_image_batch(images, image_size: int) -> torch.Tensor:
         x = x.float()
         if not torch.isfinite(x).all():
             raise ValueError("image contains NaN or inf values; expected finite pixels")
+        lo, hi = float(x.min()), float(x.max())
+        if lo < 0.0 or hi > 1.0:  # most often a float image still in [0, 255], which would read as saturated white
+            raise ValueError(f"float image has values in [{lo:g}, {hi:g}]; expected [0, 1]: pass uint8 pixels, "
+                             "or divide a 0-255 float image by 255")
     else:
         raise ValueError(f"image dtype is {x.dtype}; expected {expected}")
     return x.permute(0, 3, 1, 2).contiguous(memory_format=torch.channels_last)  # (B, 3, H, W)

@@ -110,8 +110,15 @@ class RecoveryPolicy:
 
 
 def _check_obs(obs: dict[str, Any]) -> None:
+    """One env observation: act() and reset() take a single frame, never a batch."""
+    expected = "obs must be a dict with 'image' (H, W, 3) uint8 and 'gripper' (1,) float32, as the env returns"
     if not isinstance(obs, dict) or "image" not in obs or "gripper" not in obs:
-        raise ValueError("obs must be a dict with 'image' (H, W, 3) uint8 and 'gripper' (1,) float32, as the env returns")
+        raise ValueError(expected)
+    if np.ndim(obs["image"]) != 3:
+        raise ValueError(f"obs['image'] has shape {np.shape(obs['image'])}: one frame is expected. {expected}")
+    g = np.asarray(obs["gripper"], dtype=np.float64).reshape(-1) if np.size(obs["gripper"]) == 1 else None
+    if g is None or not 0.0 <= g[0] <= 1.0:
+        raise ValueError(f"obs['gripper'] is {obs['gripper']!r}: expected one value, 0 (open) or 1 (closed). {expected}")
 
 
 class BCAgent:

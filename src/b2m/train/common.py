@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Callable
 
@@ -91,6 +91,9 @@ def check_resume(cfg: Any) -> None:
     if not cfg_path.exists():  # no checkpoint was kept yet (no finite valid metric)
         return
     before = json.loads(cfg_path.read_text()).get("train", {})
+    # A run started before a field existed ran with that field's default (new fields keep the old behaviour).
+    defaults = {f.name: f.default for f in fields(cfg) if isinstance(f.default, (bool, int, float, str))}
+    before = {**defaults, **before}
     now = to_json_dict(cfg)
     changed = []
     for key, value in now.items():
