@@ -18,7 +18,7 @@ def runs(tmp_path_factory, tiny_demos, tiny_explore):
     root = tmp_path_factory.mktemp("runs")
     enc, bc, den = root / "enc", root / "bc", root / "den"
     assert main(["train", "encoder", "--data", str(tiny_explore), "--out", str(enc), "--steps", "30",
-                 "--eval-every", "15", "--batch-size", "16", "--diagnose-data", str(tiny_demos)]) == 0
+                 "--eval-every", "15", "--batch-size", "16", "--channels", "16", "--diagnose-data", str(tiny_demos)]) == 0
     assert main(["train", "policy", "--data", str(tiny_demos), "--out", str(bc), "--steps", "20",
                  "--eval-every", "10", "--batch-size", "16"]) == 0
     assert main(["train", "density", "--data", str(tiny_demos), "--encoder", str(enc), "--out", str(den),
@@ -33,6 +33,7 @@ def test_run_folders_are_complete(runs):
         m = json.loads((run / "metrics.json").read_text())
         assert m["train"] and m["valid"] and m["best_step"] is not None
     enc, _, den = runs
+    assert json.loads((enc / "config.json").read_text())["model"]["channels"] == 16  # --channels, read back on load
     diag = json.loads((enc / "diagnostics.json").read_text())
     assert "demos:pick-and-drop" in diag["datasets"] and (enc / "latent_map.png").stat().st_size > 0
     calib = json.loads((den / "config.json").read_text())["calibration"]
@@ -170,6 +171,15 @@ def test_auto_precision_follows_the_cpu(monkeypatch, tmp_path):
     with pytest.raises(ValueError, match="--precision must be one of auto, bf16, fp32"):
         from b2m.config import TrainPolicyConfig
         TrainPolicyConfig(precision="fp16")
+
+
+def test_encoder_config_errors():
+    from b2m.config import TrainEncoderConfig
+
+    for kwargs, msg in (({"channels": 0}, "--channels must be >= 1"), ({"max_horizon": 0}, "--max-horizon must be >= 1"),
+                        ({"anchor_weight": -1.0}, "--anchor-weight must be >= 0")):
+        with pytest.raises(ValueError, match=msg):
+            TrainEncoderConfig(**kwargs)
 
 
 def test_resumed_run_equals_uninterrupted(tiny_demos, tmp_path, monkeypatch):

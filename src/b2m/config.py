@@ -161,6 +161,9 @@ class TrainEncoderConfig:
     """T is drawn uniformly from {1, ..., max_horizon} (the paper: 3)."""
     anchor_weight: float = 1.0
     """Weight of the anchor term mean ||E(o_0)||^2."""
+    channels: int = 64
+    """Channels of the encoder's first four conv layers (the paper: 64). 32 trains about 3x faster on a CPU and is as
+    accurate offline, but BC+R lost about 10 nominal points with it (README, "A narrower encoder")."""
     eval_every: int = 250
     """Evaluate on the valid episodes (and keep the best) every this many steps."""
     precision: str = "fp32"
@@ -182,6 +185,8 @@ class TrainEncoderConfig:
             raise ValueError(f"--max-horizon must be >= 1, got {self.max_horizon}")
         if self.anchor_weight < 0:
             raise ValueError(f"--anchor-weight must be >= 0, got {self.anchor_weight}")
+        if self.channels < 1:
+            raise ValueError(f"--channels must be >= 1 (the paper: 64), got {self.channels}")
 
 
 @dataclass(frozen=True)

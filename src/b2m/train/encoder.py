@@ -54,7 +54,7 @@ def run(cfg: TrainEncoderConfig) -> dict[str, Any]:
     split = start_run(cfg)
     train, valid, size = split.train, split.valid, split.image_size
     tp, vp = TransitionPairs(train, cfg.max_horizon), TransitionPairs(valid, cfg.max_horizon)
-    model = Encoder(EncoderConfig(image_size=size)).to(memory_format=torch.channels_last)
+    model = Encoder(EncoderConfig(image_size=size, channels=cfg.channels)).to(memory_format=torch.channels_last)
     anchors = torch.as_tensor(train.starts)
 
     def batch(rng: np.random.Generator):
