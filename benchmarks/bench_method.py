@@ -40,7 +40,8 @@ def main() -> None:
     r: dict = {"task": a.task}
     # Written beside the benchmark's results, never into the run folder, whose diagnostics.json
     # (all datasets, from training) the reproduce report reads.
-    diag_dir = (a.out.parent if a.out else Path("benchmarks/results")) / f"encoder-diagnostics-{a.task}"
+    # Named after --out, so that benchmarking another encoder never overwrites the default's.
+    diag_dir = a.out.with_name(f"{a.out.stem}-encoder-diagnostics") if a.out else Path(f"benchmarks/results/encoder-diagnostics-{a.task}")
     aug = b2m.load_policy(a.policy, encoder=a.encoder, density=a.density)
     r["calibration"] = {"eps": aug.gate.eps, "tau": aug.gate.tau, "eta": aug.recovery.eta}
     if not a.latency_only:
