@@ -1,40 +1,37 @@
 #!/usr/bin/env bash
 # Does choosing an ensemble's members by their valid NLL bring back its rescue?
 #   bash benchmarks/ensemble_members.sh [results-ensemble] [SEEDS...]
-# On a `b2m reproduce --preset paper-ensemble` folder (pick-and-drop density seeds 0, 1, 2): trains
+# On a `b2m reproduce --preset paper-ensemble` folder (density seeds 0, 1, 2 per task), for each task: trains
 # density seeds 3 and 4 like the preset's (runs that exist are reused), keeps the three of seeds 0-4
-# with the best valid NLL (the rule was fixed before any of them was evaluated), `b2m ensemble`s them into
-# runs/density-pick-and-drop-top3, and evaluates BC+R with it and `--blend tangent`: nominal and perturbed,
-# with the BC and the shifted-action BC, on each evaluation seed (default 0 1 2); 100 episodes per cell,
-# cached by file. Compare with the preset's own ensemble (evals/ and blend/ of the same folder).
+# with the best valid NLL (`b2m ensemble --keep 3`; the rule was fixed before any of them was evaluated) in
+# runs/density-<task>-top3, and evaluates BC+R with it and `--blend tangent` on each evaluation seed
+# (default 0 1 2), 100 episodes per cell, cached by file: pick-and-drop nominal and perturbed with the BC and
+# the shifted-action BC, push nominal. Compare with the preset's own ensemble (evals/ and blend/ of the same folder).
 set -euo pipefail
 R=${1:-results-ensemble}; shift || true
 SEEDS=${*:-0 1 2}
 export MUJOCO_GL=egl
-B=.venv/bin/b2m; RUNS=$R/runs; D=$R/data/pick-and-drop.hdf5; OUT=$R/top3; mkdir -p $OUT
+B=.venv/bin/b2m; RUNS=$R/runs; OUT=$R/top3; mkdir -p $OUT
 source benchmarks/common.sh
-for s in 3 4; do train_density $D $RUNS/encoder $RUNS/density-pick-and-drop-seed$s --seed $s; done
-members=$(.venv/bin/python - "$RUNS" <<'EOF'
-import json, sys
-from pathlib import Path
-runs = Path(sys.argv[1])
-names = ["density-pick-and-drop"] + [f"density-pick-and-drop-seed{s}" for s in range(1, 5)]
-nll = {n: json.loads((runs / n / "metrics.json").read_text())["best_valid"] for n in names}
-for n in names:
-    print(f"{n}: valid NLL {nll[n]:.3f}", file=sys.stderr)
-print(" ".join(str(runs / n) for n in sorted(names, key=nll.get)[:3]))
-EOF
-)
-echo "members: $members"
-[ -f $RUNS/density-pick-and-drop-top3/model.safetensors ] || $B ensemble --members $members --data $D \
-    --encoder $RUNS/encoder --out $RUNS/density-pick-and-drop-top3 --overwrite > /dev/null
+top3() {  # task: train seeds 3 and 4, ensemble the best 3 of 0-4 (best first)
+  local D=$R/data/$1.hdf5
+  for s in 3 4; do train_density $D $RUNS/encoder $RUNS/density-$1-seed$s --seed $s; done
+  [ -f $RUNS/density-$1-top3/model.safetensors ] || $B ensemble --members $RUNS/density-$1{,-seed1,-seed2,-seed3,-seed4} \
+      --keep 3 --data $D --encoder $RUNS/encoder --out $RUNS/density-$1-top3 --overwrite
+  .venv/bin/python -c "import json,sys; m=json.load(open(sys.argv[1])); print(sys.argv[2], 'members:', *m.get('members', []), 'valid NLL', *(round(v, 3) for v in m['member_valid_nll']), '-> ensemble', round(m['valid_nll'], 3))" \
+      $RUNS/density-$1-top3/metrics.json $1
+}
+cell() {  # seed, task, policy, condition
+  local f=$OUT/s$1-$3-$4-tangent.json
+  [ -f $f ] || $B eval --task $2 --condition $4 --policy $RUNS/$3 --encoder $RUNS/encoder \
+      --density $RUNS/density-$2-top3 --blend tangent --seed $1 --out $f > /dev/null
+  show $f "seed $1 $3 $4 BC+R tangent, top-3 ensemble:"
+}
+top3 pick-and-drop
+top3 push
 for s in $SEEDS; do
   for pol in bc-pick-and-drop bc-pick-and-drop-shift1; do
-    for c in nominal perturbed; do
-      f=$OUT/s$s-$pol-$c-tangent.json
-      [ -f $f ] || $B eval --task pick-and-drop --condition $c --policy $RUNS/$pol --encoder $RUNS/encoder \
-          --density $RUNS/density-pick-and-drop-top3 --blend tangent --seed $s --out $f > /dev/null
-      show $f "seed $s $pol $c BC+R tangent, top-3 ensemble:"
-    done
+    for c in nominal perturbed; do cell $s pick-and-drop $pol $c; done
   done
+  cell $s push bc-push nominal
 done

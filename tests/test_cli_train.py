@@ -7,6 +7,7 @@ import pytest
 
 import b2m
 from b2m.cli import main
+from b2m.config import EnsembleDensityConfig
 from b2m.envs import make_env
 from b2m.models.checkpoint import save_model
 from b2m.models.encoder import Encoder, EncoderConfig
@@ -381,6 +382,21 @@ def test_density_ensemble_command(runs, tiny_demos, tiny_push, tmp_path, capsys)
     policy.reset(obs)
     action, info = policy.act(obs)
     assert env.action_space.contains(action) and np.isfinite(info["log_rho"])
+    # --keep: the best members by valid NLL on --data's held-out episodes, best first
+    third, best2 = tmp_path / "den-s2", tmp_path / "best2"
+    assert main(["train", "density", "--data", str(tiny_demos), "--encoder", str(enc), "--out", str(third),
+                 "--steps", "4", "--eval-every", "2", "--batch-size", "16", "--seed", "2"]) == 0
+    capsys.readouterr()
+    all3 = [den, other, third]
+    assert main(["ensemble", "--members", *map(str, all3), "--keep", "2", "--data", str(tiny_demos),
+                 "--encoder", str(enc), "--out", str(best2)]) == 0
+    assert "keeping 2 of 3 members by valid NLL" in capsys.readouterr().out
+    nll = {str(r): json.loads((r / "metrics.json").read_text())["best_valid"] for r in all3}
+    kept = json.loads((best2 / "metrics.json").read_text())["members"]
+    assert kept == sorted(nll, key=nll.get)[:2]
+    assert json.loads((best2 / "config.json").read_text())["model"]["members"] == 2
+    with pytest.raises(ValueError, match=r"--keep must be between 2 and the number of --members \(2\), got 3"):
+        EnsembleDensityConfig(members=(den, other), keep=3)
     # refusals, each before anything is written
     wide = tmp_path / "den-wide"
     assert main(["train", "density", "--data", str(tiny_demos), "--encoder", str(enc), "--out", str(wide),

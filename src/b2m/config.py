@@ -330,6 +330,10 @@ class EnsembleDensityConfig:
     """Run folder of the encoder the members were fitted with."""
     out: Path = Path("runs/density-ensemble")
     """Run folder of the ensemble (a density run: pass it to `b2m eval --density`)."""
+    keep: int | None = None
+    """Average only this many members, those with the best valid NLL on --data's held-out episodes (default: all).
+    Train more seeds than you keep: a seed whose MDN never learned to read o_0 blurs the average (README,
+    "Choosing the members")."""
     calibration_quantile: float = 0.05
     """eps is calibrated as this quantile of the ensemble's log rho over held-out demonstration latents."""
     overwrite: bool = False
@@ -338,6 +342,8 @@ class EnsembleDensityConfig:
     def __post_init__(self) -> None:
         if len(self.members) < 2:
             raise ValueError(f"--members needs at least 2 density run folders, got {len(self.members)}")
+        if self.keep is not None and not 2 <= self.keep <= len(self.members):
+            raise ValueError(f"--keep must be between 2 and the number of --members ({len(self.members)}), got {self.keep}")
         if len(set(map(str, self.members))) != len(self.members):
             raise ValueError("--members lists a run folder twice; each member must be a different run")
         if not 0 < self.calibration_quantile < 1:

@@ -150,12 +150,9 @@ def run_ensemble(cfg: EnsembleDensityConfig) -> dict[str, Any]:
         if diff:
             raise ValueError(f"{run} and {cfg.members[0]} differ in {', '.join(diff)}; "
                              "an ensemble's members must share one architecture")
-    ens = DensityEnsemble(DensityEnsembleConfig(members=len(members), **asdict(members[0].cfg))).eval()
-    for slot, net in zip(ens.members, members):
-        slot.load_state_dict(net.state_dict())
     encoder, _ = load_model(cfg.encoder, "encoder")
     with open_dataset(cfg.data) as ds:
-        check_demos(ds, cfg.data, ens.cfg.image_size, "the members")
+        check_demos(ds, cfg.data, members[0].cfg.image_size, "the members")
         for run, task in zip(cfg.members, tasks):
             if task not in (None, ds.task):
                 raise ValueError(f"{run}: was fitted to {task!r} demonstrations, but {cfg.data} holds {ds.task!r} ones; "
@@ -163,16 +160,26 @@ def run_ensemble(cfg: EnsembleDensityConfig) -> dict[str, Any]:
         train, valid, task = FlatEpisodes.load(ds, ds.train), FlatEpisodes.load(ds, ds.valid), ds.task
     prepare_run_dir(cfg.out, resume=False, overwrite=cfg.overwrite)
     z_valid = encode_all(encoder, valid)
+    runs = list(cfg.members)
+    member_nll = [-float(log_rho(m, valid, z_valid).mean()) for m in members]
+    if cfg.keep is not None:  # the best by valid NLL, best first
+        kept = sorted(range(len(runs)), key=member_nll.__getitem__)[:cfg.keep]
+        print(f"keeping {cfg.keep} of {len(runs)} members by valid NLL: "
+              + ", ".join(f"{r} ({v:.3f}{'' if i in kept else ', left out'})" for i, (r, v) in enumerate(zip(runs, member_nll))))
+        members, runs, member_nll = ([xs[i] for i in kept] for xs in (members, runs, member_nll))
+    ens = DensityEnsemble(DensityEnsembleConfig(members=len(members), **asdict(members[0].cfg))).eval()
+    for slot, net in zip(ens.members, members):
+        slot.load_state_dict(net.state_dict())
     calib = calibrate(ens, valid, z_valid, train, cfg.calibration_quantile)
     nll = -float(log_rho(ens, valid, z_valid).mean())
-    member_nll = [-float(log_rho(m, valid, z_valid).mean()) for m in members]
     train_cfg = {**to_json_dict(cfg), "image_size": ens.cfg.image_size, "task": task}
     save_model(cfg.out, "density", ens, train_cfg,
                extra={"arch": "density-ensemble", "encoder_run": str(Path(cfg.encoder).resolve()),
                       "encoder_digest": digest, "calibration": calib})
-    write_json(Path(cfg.out) / "metrics.json", {"valid_nll": nll, "member_valid_nll": member_nll})
+    write_json(Path(cfg.out) / "metrics.json", {"valid_nll": nll, "member_valid_nll": member_nll,
+                                                "members": [str(r) for r in runs]})
     print(f"density ensemble of {len(members)}: valid NLL {nll:.3f} (members {', '.join(f'{v:.3f}' for v in member_nll)}); "
           f"eps = {calib['eps_log']:.3f} (q = {cfg.calibration_quantile})")
-    for line in weak_members(cfg.members, member_nll):
+    for line in weak_members(runs, member_nll):
         print(line, file=sys.stderr)
     return {"valid_nll": nll, "member_valid_nll": member_nll, "calibration": calib}
