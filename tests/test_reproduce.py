@@ -40,15 +40,18 @@ def test_reproduce_with_a_density_ensemble_and_the_tangent_blend(tmp_path, monke
 
     from b2m.evaluate import reproduce
 
-    # the smoke preset with paper-ensemble's method: 2 density seeds averaged, tangent blend
-    monkeypatch.setitem(reproduce.PRESETS, "smoke", replace(reproduce.PRESETS["smoke"], density_seeds=2, blend="tangent",
-                                                           extra_blends=(), videos=0))
+    # the smoke preset with paper-ensemble's method: the best 2 of 3 density seeds averaged, tangent blend
+    monkeypatch.setitem(reproduce.PRESETS, "smoke", replace(reproduce.PRESETS["smoke"], density_seeds=3, density_keep=2,
+                                                           blend="tangent", extra_blends=(), videos=0))
     out = tmp_path / "results"
     assert main(["reproduce", "--preset", "smoke", "--out", str(out)]) == 0
     for task in ("pick-and-drop", "push"):
         ens = json.loads((out / "runs" / f"density-{task}-ensemble" / "config.json").read_text())
         assert ens["arch"] == "density-ensemble" and ens["model"]["members"] == 2
-        assert (out / "runs" / f"density-{task}-seed1" / "model.safetensors").exists()
+        assert (out / "runs" / f"density-{task}-seed2" / "model.safetensors").exists()
+        m = json.loads((out / "runs" / f"density-{task}-ensemble" / "metrics.json").read_text())
+        assert len(m["members"]) == 2 and m["member_valid_nll"] == sorted(m["member_valid_nll"])  # best first
         bcr = json.loads((out / "evals" / f"{task}-nominal-BCpR.json").read_text())["config"]
         assert bcr["blend"] == "tangent" and bcr["density"].endswith(f"density-{task}-ensemble")
     assert "b2m's variant, not the paper's" in (out / "results.md").read_text()
+    assert "the best 2 of 3 density seeds by valid NLL" in (out / "results.md").read_text()

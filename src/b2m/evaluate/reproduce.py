@@ -46,6 +46,7 @@ class Preset:
     policy_backbone: str = "cnn"
     policy_precision: str = "auto"  # as `b2m train policy --precision`
     density_seeds: int = 1  # > 1: that many density seeds per task, averaged by `b2m ensemble`
+    density_keep: int | None = None  # with density_seeds > 1: average only the best this many by valid NLL (--keep)
     blend: str = "linear"  # BC+R's blend, as in `b2m eval --blend`: the paper's, so that BC+R is the paper's method
     # More BC+R rows, the same density with another blend each ("BC+R tangent"): b2m's blend beside the paper's.
     extra_blends: tuple[str, ...] = ("tangent",)
@@ -55,8 +56,9 @@ PRESETS = {
     "paper": Preset(6, 800, 120, 60, 3000, 5000, 4000, 100),
     # The paper's BC backbone. 1250 steps of ResNet18 take ~11 min per BC here in fp32, as measured in the README.
     "paper-resnet18": Preset(6, 800, 120, 60, 3000, 1250, 4000, 100, policy_backbone="resnet18", policy_precision="fp32"),
-    # b2m's best measured recovery (README, "A density ensemble"): 3 density seeds per task and the tangent blend.
-    "paper-ensemble": Preset(6, 800, 120, 60, 3000, 5000, 4000, 100, density_seeds=3, blend="tangent"),
+    # b2m's best measured recovery (README, "A density ensemble"): per task, the best 3 of 5 density seeds by valid
+    # NLL (README, "Choosing the members"), averaged, and the tangent blend.
+    "paper-ensemble": Preset(6, 800, 120, 60, 3000, 5000, 4000, 100, density_seeds=5, density_keep=3, blend="tangent"),
     # Measured: 4.0 min (13 cells, 2 Intel cores with AMX) and 8.3 min (18 cells, 2 AMD cores without AMX).
     "quick": Preset(6, 300, 40, 20, 400, 400, 400, 20, eval_every=100),
     "smoke": Preset(2, 30, 3, 2, 6, 6, 6, 2, batch_size=8, eval_every=6, videos=1),
@@ -159,7 +161,8 @@ class Pipeline:
                 members.append(name)
             if len(members) > 1:
                 ec = C.EnsembleDensityConfig(members=tuple(r / m for m in members), data=d / f"{task}.hdf5",
-                                             encoder=r / "encoder", out=self.density_run(task), overwrite=True)
+                                             encoder=r / "encoder", out=self.density_run(task), keep=p.density_keep,
+                                             overwrite=True)
                 self.stage(self.density_stage(task), ec.out / "model.safetensors", ec,
                            lambda ec=ec: density.run_ensemble(ec), tuple(f"train {m}" for m in members))
 
@@ -306,8 +309,10 @@ class Pipeline:
         calib = {t: json.loads((self.density_run(t) / "config.json").read_text())["calibration"] for t in tasks}
         notes = []
         if self.p.density_seeds > 1 or self.p.blend != "linear":
+            seeds = (f"the best {self.p.density_keep} of {self.p.density_seeds} density seeds by valid NLL"
+                     if self.p.density_keep else f"{self.p.density_seeds} density seeds")
             notes.append(f"**BC+R here is b2m's variant, not the paper's:** the density is the mean of "
-                         f"{self.p.density_seeds} density seeds (`b2m ensemble`) and the blend is `{self.p.blend}`; the "
+                         f"{seeds} (`b2m ensemble`) and the blend is `{self.p.blend}`; the "
                          "paper's BC+R has one density and the linear blend (preset `paper`).")
         else:
             notes.append("BC+R is the paper's method (pi_R and the gate in the authors' code's forms): one density "
