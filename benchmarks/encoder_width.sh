@@ -11,16 +11,19 @@
 #    seeds 0, 1 and 2 (100 episodes each, cached by file), and pools them over the seeds beside the 64-channel
 #    encoder's cells (<results>/evals for seed 0, <results>/blend from benchmarks/blend_variants.sh for 1 and 2).
 set -euo pipefail
-R=${1:-results}; C=${2:-32}
+# Environment: ENCODER_STEPS (default 3000; other values go to <results>/width-cC-sSTEPS/ and
+# benchmarks/results/width-cC-sSTEPS-*), BLENDS (default "linear tangent").
+R=${1:-results}; C=${2:-32}; S=${ENCODER_STEPS:-3000}; BLENDS=${BLENDS:-linear tangent}
+NAME=width-c$C$( [ $S = 3000 ] || echo -s$S )
 export MUJOCO_GL=egl
-B=.venv/bin/b2m; RUNS=$R/runs; OUT=$R/width-c$C; ENC=$OUT/encoder; mkdir -p $OUT
+B=.venv/bin/b2m; RUNS=$R/runs; OUT=$R/$NAME; ENC=$OUT/encoder; mkdir -p $OUT
 source benchmarks/common.sh
-[ -f $ENC/model.safetensors ] || $B train encoder --data $R/data/explore.hdf5 --out $ENC --channels $C --overwrite \
+[ -f $ENC/model.safetensors ] || $B train encoder --data $R/data/explore.hdf5 --out $ENC --channels $C --steps $S --overwrite \
     --diagnose-data $R/data/pick-and-drop.hdf5 $R/data/push.hdf5 2>&1 | tr '\r' '\n' | grep -a "^encoder"
 .venv/bin/python -c "import json,sys; m=json.load(open(sys.argv[1])); print('encoder training', round(m['train_time_s']), 's')" $ENC/metrics.json
 for task in pick-and-drop push; do
   train_density $R/data/$task.hdf5 $ENC $OUT/density-$task
-  f=benchmarks/results/width-c$C-$task.json
+  f=benchmarks/results/$NAME-$task.json
   [ -f $f ] || .venv/bin/python benchmarks/bench_method.py --task $task --data $R/data/$task.hdf5 \
       --explore $R/data/explore.hdf5 --encoder $ENC --policy $RUNS/bc-$task --density $OUT/density-$task --out $f \
       2>&1 | tr '\r' '\n' | grep -av "it/s\|s/it"
@@ -29,9 +32,9 @@ cell() {  # seed, task, policy, condition, blend
   local f=$OUT/s$1-$2-$3-$4$( [ $5 = linear ] || echo -$5 ).json
   [ -f $f ] || $B eval --task $2 --condition $4 --policy $RUNS/$3 --encoder $ENC --density $OUT/density-$2 \
       --blend $5 --seed $1 --out $f > /dev/null
-  show $f "seed $1 $3 $4 BC+R $5, $C-channel encoder:"
+  show $f "seed $1 $3 $4 BC+R $5, $C-channel encoder ($S steps):"
 }
-for blend in linear tangent; do
+for blend in $BLENDS; do
   for s in 0 1 2; do
     for pol in bc-pick-and-drop bc-pick-and-drop-shift1; do
       for c in nominal perturbed; do cell $s pick-and-drop $pol $c $blend; done
@@ -43,11 +46,11 @@ done
 # seeds 1 and 2 from benchmarks/blend_variants.sh, when they exist).
 pool() {  # label, c32 file stem, table cell, blend_variants stem
   local files=($OUT/s{0,1,2}-$2.json) ref=($R/evals/$3.json $R/blend/s1-$4.json $R/blend/s2-$4.json) args
-  args=(--group "$1, $C channels" "${files[@]}")
+  args=(--group "$1, $C channels, $S steps" "${files[@]}")
   [ -f ${ref[2]} ] && args+=(--group "$1, 64 channels" "${ref[@]}")
   .venv/bin/python benchmarks/pool_cells.py "${args[@]}"
 }
-for blend in linear tangent; do
+for blend in $BLENDS; do
   sfx=$( [ $blend = linear ] || echo -$blend ); t=$( [ $blend = linear ] && echo BCpR || echo BCpR-tangent )
   pool "$blend nominal" pick-and-drop-bc-pick-and-drop-nominal$sfx pick-and-drop-nominal-$t nominal-$blend
   pool "$blend perturbed" pick-and-drop-bc-pick-and-drop-perturbed$sfx pick-and-drop-perturbed-$t perturbed-$blend
