@@ -10,9 +10,9 @@
 # 3. evaluates BC+R, the paper's blend and b2m's tangent one, in every BC+R cell of the tables on evaluation
 #    seeds 0, 1 and 2 (100 episodes each, cached by file), and pools them over the seeds beside the 64-channel
 #    encoder's cells (<results>/evals for seed 0, <results>/blend from benchmarks/blend_variants.sh for 1 and 2).
-set -euo pipefail
 # Environment: ENCODER_STEPS (default 3000; other values go to <results>/width-cC-sSTEPS/ and
 # benchmarks/results/width-cC-sSTEPS-*), BLENDS (default "linear tangent").
+set -euo pipefail
 R=${1:-results}; C=${2:-32}; S=${ENCODER_STEPS:-3000}; BLENDS=${BLENDS:-linear tangent}
 NAME=width-c$C$( [ $S = 3000 ] || echo -s$S )
 export MUJOCO_GL=egl

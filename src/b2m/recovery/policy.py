@@ -218,13 +218,15 @@ class Recovery:
         return make_mixture(*[t.expand(batch, *t.shape[1:]) for t in self._cache[int(gripper)]])
 
     def assess(self, obs: dict[str, Any], x: torch.Tensor | None = None) -> dict[str, Any]:
-        """z = E(s), log rho, rho_bar and pi_R at ``obs``; ``x`` is its image batch if already made."""
+        """z = E(s), log rho, rho_bar and pi_R at ``obs``; ``x`` is its image batch if the caller already checked
+        ``obs`` and made it (``AugmentedPolicy.act``)."""
         self.require_reset()
-        _check_obs(obs)
+        if x is None:
+            _check_obs(obs)
+            x = as_image_batch(obs["image"], self.image_size)
         closed = float(np.asarray(obs["gripper"]).reshape(-1)[0]) >= 0.5
         self._ever_closed = self._ever_closed or closed  # assess runs once per step of the episode
         mix = self.mixture(int(gripper_context(closed, self._ever_closed, self.density.cfg.phases)))
-        x = as_image_batch(obs["image"], self.image_size) if x is None else x
         with torch.no_grad():
             z = self.encoder(x)[0]
         rec, log_rho, degenerate = self.recovery(self.density, mix, z)
