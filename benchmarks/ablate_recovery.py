@@ -15,7 +15,7 @@ import json
 from pathlib import Path
 
 from b2m.config import EvalConfig
-from b2m.evaluate.rollout import evaluate
+from b2m.evaluate.rollout import EvalPool, evaluate
 from b2m.models.checkpoint import read_run_config, write_json
 
 
@@ -75,15 +75,16 @@ def main() -> None:
         raise SystemExit(f"unknown variants {unknown}; choose from {list(grid)}")
     stem = f"ablation-{a.policy}-{a.condition}" + (f"-T{a.max_episode_steps}" if a.max_episode_steps else "")
     rows = {}
-    for name in names:
-        kw = {"encoder": runs / "encoder", "density": runs / "density-pick-and-drop", "blend": a.blend, **grid[name]}
-        cfg = EvalConfig(task="pick-and-drop", policy=runs / a.policy, condition=a.condition, episodes=a.episodes,
-                         workers=a.workers, max_episode_steps=a.max_episode_steps,
-                         out=a.out_dir / stem / f"{len(rows):02d}.json", **kw)
-        s, _ = evaluate(cfg)
-        rows[name] = {"settings": {k: str(v) for k, v in grid[name].items()}, "grasp": s["rates"]["grasp"], "drop": s["rates"]["drop"],
-                      "rho_bar_mean": s.get("rho_bar", {}).get("mean"), "mean_length": s["mean_length"]}
-        print(name, json.dumps(rows[name]), flush=True)
+    with EvalPool(a.workers) as pool:  # one set of workers for every row
+        for name in names:
+            kw = {"encoder": runs / "encoder", "density": runs / "density-pick-and-drop", "blend": a.blend, **grid[name]}
+            cfg = EvalConfig(task="pick-and-drop", policy=runs / a.policy, condition=a.condition, episodes=a.episodes,
+                             workers=a.workers, max_episode_steps=a.max_episode_steps,
+                             out=a.out_dir / stem / f"{len(rows):02d}.json", **kw)
+            s, _ = evaluate(cfg, pool=pool)
+            rows[name] = {"settings": {k: str(v) for k, v in grid[name].items()}, "grasp": s["rates"]["grasp"], "drop": s["rates"]["drop"],
+                          "rho_bar_mean": s.get("rho_bar", {}).get("mean"), "mean_length": s["mean_length"]}
+            print(name, json.dumps(rows[name]), flush=True)
     write_json(a.out_dir / f"{stem}.json", {"condition": a.condition, "episodes": a.episodes, "calibration": cal,
                                             "max_episode_steps": a.max_episode_steps,
                                             "variants": rows})

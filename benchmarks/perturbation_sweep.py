@@ -22,7 +22,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from b2m.config import EvalConfig, PerturbationConfig
-from b2m.evaluate.rollout import evaluate
+from b2m.evaluate.rollout import EvalPool, evaluate
 from b2m.models.checkpoint import write_json
 
 
@@ -42,15 +42,16 @@ def main() -> None:
     methods = {"BC": {}, "BC+R": {"encoder": runs / "encoder", "density": runs / "density-pick-and-drop",
                                 "blend": a.blend}}
     rows: list[dict] = []
-    for m in a.magnitudes:
-        for name, kw in methods.items():
-            cfg = EvalConfig(task="pick-and-drop", policy=runs / a.policy, condition="perturbed", episodes=a.episodes,
-                             seed=a.seed, workers=a.workers, perturbation=PerturbationConfig(magnitude=m),
-                             out=a.out_dir / "perturbation-sweep" / f"{name.replace('+', 'p')}-{m:.3f}.json", **kw)
-            s, _ = evaluate(cfg)
-            rows.append({"magnitude_m": m, "method": name, "grasp": s["rates"]["grasp"], "drop": s["rates"]["drop"],
-                         "mean_length": s["mean_length"]})
-            print(m, name, json.dumps(s["rates"]["drop"]), flush=True)
+    with EvalPool(a.workers) as pool:  # one set of workers for every row
+        for m in a.magnitudes:
+            for name, kw in methods.items():
+                cfg = EvalConfig(task="pick-and-drop", policy=runs / a.policy, condition="perturbed", episodes=a.episodes,
+                                 seed=a.seed, workers=a.workers, perturbation=PerturbationConfig(magnitude=m),
+                                 out=a.out_dir / "perturbation-sweep" / f"{name.replace('+', 'p')}-{m:.3f}.json", **kw)
+                s, _ = evaluate(cfg, pool=pool)
+                rows.append({"magnitude_m": m, "method": name, "grasp": s["rates"]["grasp"], "drop": s["rates"]["drop"],
+                             "mean_length": s["mean_length"]})
+                print(m, name, json.dumps(s["rates"]["drop"]), flush=True)
     write_json(a.out_dir / "perturbation-sweep.json", {"policy": a.policy, "episodes": a.episodes, "seed": a.seed,
                                                        "rows": rows})
     cell = lambda r: f"{100 * r['rate']:.0f} [{100 * r['ci95'][0]:.0f}, {100 * r['ci95'][1]:.0f}]"  # noqa: E731

@@ -130,6 +130,35 @@ def test_worker_count_does_not_change_results(trained, tmp_path):
     assert outs[0] == outs[1]
 
 
+def test_a_pool_kept_across_evaluations_gives_fresh_workers_results(trained, tmp_path):
+    # b2m reproduce runs every cell through one EvalPool, whose workers keep the agents and envs
+    # they built; a run retrained in place must be reloaded, not served from that cache.
+    import shutil
+
+    from safetensors.torch import load_file, save_file
+
+    from b2m.evaluate.rollout import EvalPool, evaluate
+
+    enc, bc, den = trained
+    bc2 = tmp_path / "bc"
+    shutil.copytree(bc, bc2)
+
+    def cfg(name, **kw):
+        return EvalConfig(task="pick-and-drop", policy=bc2, episodes=3, workers=1, out=tmp_path / f"{name}.json", **kw)
+
+    cells = [cfg("a", encoder=enc, density=den, condition="perturbed"), cfg("b"), cfg("c", encoder=enc, density=den)]
+    fresh = [evaluate(c)[1] for c in cells]
+    with EvalPool(2) as pool:
+        pooled = [evaluate(c, pool=pool)[1] for c in cells]
+        assert pooled == fresh
+        weights = {k: v + 0.1 * v.std() if v.numel() > 1 else v for k, v in load_file(bc2 / "model.safetensors").items()}
+        save_file(weights, bc2 / "model.safetensors", metadata={"format": "pt"})
+        retrained = evaluate(cells[2], pool=pool)[1]
+    assert retrained == evaluate(cells[2])[1]
+    # BC's actions moved the arm elsewhere, so the gate saw other states: the new weights ran.
+    assert [r["rho_bar_mean"] for r in retrained] != [r["rho_bar_mean"] for r in pooled[2]]
+
+
 def test_corrupt_run_fails_at_once_with_workers(trained, tmp_path, capsys):
     # A truncated checkpoint used to fail inside every spawned worker, which mp.Pool respawned forever.
     import shutil

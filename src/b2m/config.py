@@ -549,9 +549,9 @@ class ReproduceConfig:
     """Results folder (data, runs, evals, plots, videos, results.md/json, run.log)."""
     preset: str = "paper"
     """'paper' (the paper's data sizes, 100 trials per cell), 'paper-resnet18' (the same with the paper's ResNet18
-    BC, 1250 steps: about twice as long), 'paper-ensemble' (the same with 3 density seeds per task averaged by
-    `b2m ensemble` and the tangent blend: b2m's best measured recovery, ~9 min longer), 'quick' (~5 min) or
-    'smoke' (tiny, for CI)."""
+    BC, 1250 steps: about twice as long), 'paper-ensemble' (the same with the best 3 of 5 density seeds per task
+    averaged by `b2m ensemble`, and the tangent blend: b2m's best measured recovery; 8 more density trainings),
+    'quick' (small data and budgets, a 32-channel encoder: 4-6 min) or 'smoke' (tiny, for CI)."""
     seed: int = 0
     """Seed of data collection, training and evaluation."""
     force: bool = False

@@ -42,6 +42,7 @@ class Preset:
     eval_episodes: int
     batch_size: int = 64
     eval_every: int = 250
+    encoder_channels: int = 64  # as `b2m train encoder --channels`: the paper's 64, or fewer for a faster first look
     videos: int = 2
     policy_backbone: str = "cnn"
     policy_precision: str = "auto"  # as `b2m train policy --precision`
@@ -59,8 +60,9 @@ PRESETS = {
     # b2m's best measured recovery (README, "A density ensemble"): per task, the best 3 of 5 density seeds by valid
     # NLL (README, "Choosing the members"), averaged, and the tangent blend.
     "paper-ensemble": Preset(6, 800, 120, 60, 3000, 5000, 4000, 100, density_seeds=5, density_keep=3, blend="tangent"),
-    # Measured: 4.0 min (13 cells, 2 Intel cores with AMX) and 8.3 min (18 cells, 2 AMD cores without AMX).
-    "quick": Preset(6, 300, 40, 20, 400, 400, 400, 20, eval_every=100),
+    # A first look. Measured: 4.0 min (13 cells, 2 Intel cores with AMX); 8.3 min (18 cells, 2 AMD cores without
+    # AMX), 5.8 min there with one worker pool for all cells and a 32-channel encoder (README, "Results").
+    "quick": Preset(6, 300, 40, 20, 400, 400, 400, 20, eval_every=100, encoder_channels=32),
     "smoke": Preset(2, 30, 3, 2, 6, 6, 6, 2, batch_size=8, eval_every=6, videos=1),
 }
 
@@ -140,6 +142,7 @@ class Pipeline:
         p, s, r, d = self.p, self.cfg.seed, self.out / "runs", self.out / "data"
         common = dict(batch_size=p.batch_size, eval_every=p.eval_every, seed=s, overwrite=True)
         enc = C.TrainEncoderConfig(data=d / "explore.hdf5", out=r / "encoder", steps=p.encoder_steps,
+                                   channels=p.encoder_channels,
                                    diagnose_data=(d / "pick-and-drop.hdf5", d / "push.hdf5"), **common)
         self.stage("train encoder", enc.out / "model.safetensors", enc, lambda: encoder.run(enc),
                    ("collect explore", "collect pick-and-drop", "collect push"))
@@ -211,6 +214,12 @@ class Pipeline:
         return C.EvalConfig(policy=bc, **kw)
 
     def evaluate(self) -> dict[str, dict]:
+        from b2m.evaluate.rollout import EvalPool
+
+        with EvalPool(self.cfg.workers) as pool:  # one set of workers for every cell, not one per cell
+            return self._evaluate(pool)
+
+    def _evaluate(self, pool) -> dict[str, dict]:
         from b2m.data import open_dataset
         from b2m.evaluate.offmanifold import manifold_points
         from b2m.evaluate.rollout import evaluate
@@ -228,7 +237,7 @@ class Pipeline:
             holder: dict[str, Any] = {}
 
             def go(ec=ec, holder=holder, task=task):
-                holder["summary"], holder["records"] = evaluate(ec, manifolds[task])
+                holder["summary"], holder["records"] = evaluate(ec, manifolds[task], pool)
 
             self.stage(f"eval {task} {row} {method}", ec.out, ec, go, deps if method != "expert" else ())
             results[(task, row, method)] = json.loads(ec.out.read_text())

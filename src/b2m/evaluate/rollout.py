@@ -13,7 +13,7 @@ import multiprocessing as mp
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict
+from itertools import repeat
 from pathlib import Path
 from typing import Any, Callable
 
@@ -160,50 +160,124 @@ def check_task(cfg: EvalConfig) -> None:
 
 
 _W: dict[str, Any] = {}
+# EvalConfig fields that say which episodes to run and where to write them, not how the agent
+# or the env is built: a worker keeps its agent and env across evaluations that differ only in these.
+_EPISODE_FIELDS = ("condition", "episodes", "seed", "out", "workers", "perturbation", "solved_by", "record")
+_KEEP_AGENTS = 16  # agents a worker holds at once: every policy of `b2m reproduce` (a BC+R agent is ~2.5 MB)
+
+
+def _checkpoint_stamp(run: Path | None) -> tuple | None:
+    """(size, mtime) of a run's weights: a run retrained in place gets a new agent, not the cached one."""
+    if run is None:
+        return None
+    f = Path(run) / "model.safetensors"
+    st = f.stat() if f.exists() else None
+    return (str(run), st.st_size if st else None, st.st_mtime_ns if st else None)
 
 
 def _worker_init(cfg: EvalConfig, manifold, capture: bool = False) -> None:
+    """Point ``_W`` at cfg's agent and env, building each only if this process has none for it yet.
+
+    Every episode starts from ``env.reset(seed)`` and ``agent.reset``, so an agent or env that
+    ran other episodes before (of this evaluation or an earlier one) acts as a fresh one would.
+    """
     import torch
 
     torch.set_num_threads(1)
     _W["cfg"], _W["manifold"], _W["capture"] = cfg, manifold, capture
-    _W["agent"] = agent = _make_agent(cfg)
+    d = to_json_dict(cfg)
+    for k in _EPISODE_FIELDS:
+        d.pop(k, None)
+    key = json.dumps([d, *(_checkpoint_stamp(r) for r in (cfg.policy, cfg.encoder, cfg.density))],
+                     sort_keys=True, default=str)
+    agents = _W.setdefault("agents", {})
+    if key not in agents:
+        while len(agents) >= _KEEP_AGENTS:
+            agents.pop(next(iter(agents)))  # the oldest
+        agents[key] = _make_agent(cfg)
+    _W["agent"] = agent = agents[key]
     size = agent.bc.cfg.image_size if agent is not None else 64
-    _W["env"] = make_env(cfg.task, image_size=size, max_episode_steps=cfg.max_episode_steps)
+    envs = _W.setdefault("envs", {})
+    ekey = (cfg.task, size, cfg.max_episode_steps)
+    if ekey not in envs:
+        envs[ekey] = make_env(cfg.task, image_size=size, max_episode_steps=cfg.max_episode_steps)
+    _W["env"] = envs[ekey]
 
 
 def _worker_run(i: int) -> dict[str, Any]:
     return run_episode(_W["cfg"], i, _W["agent"], _W["env"], _W["manifold"], capture=_W["capture"])
 
 
+def _pooled(fn: Callable[[int], Any], setup: tuple, i: int) -> Any:
+    _worker_init(*setup)
+    return fn(i)
+
+
+class EvalPool:
+    """Spawned worker processes that outlive one evaluation: ``b2m reproduce`` runs every cell through one.
+
+    Starting a worker costs ~3 s here (python, torch, mujoco, models, a GL context), most of
+    a 20-episode cell. A worker keeps the agents and envs it built (``_worker_init``), so a
+    later evaluation of the same policy or task reuses them. Use it as a context manager;
+    the processes start at the first :meth:`map`.
+    """
+
+    def __init__(self, workers: int) -> None:
+        if workers < 1:
+            raise ValueError(f"workers is {workers}; expected 1 or more")
+        self.workers = workers
+        self._pool: ProcessPoolExecutor | None = None
+
+    def __enter__(self) -> "EvalPool":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(cancel_futures=True)
+            self._pool = None
+
+    def map(self, fn: Callable[[int], Any], setup: tuple, n: int, desc: str) -> list[Any]:
+        """``[fn(i) for i in range(n)]`` in the workers, each set up by ``_worker_init(*setup)`` first."""
+        if self._pool is None:
+            # A ProcessPoolExecutor raises a failing task's error; an mp.Pool would respawn
+            # workers whose initializer fails forever.
+            ctx = mp.get_context("spawn")  # forking after a GL context exists hangs the child
+            self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx)
+        it = self._pool.map(_pooled, repeat(fn), repeat(setup), range(n))
+        return list(tqdm(it, total=n, desc=desc, unit="ep"))
+
+
 def run_episodes(cfg: EvalConfig, manifold: np.ndarray | None = None, capture: bool = False,
-                 desc: str | None = None) -> list[dict[str, Any]]:
+                 desc: str | None = None, pool: EvalPool | None = None) -> list[dict[str, Any]]:
     """Episodes 0..cfg.episodes-1 of ``cfg``, sorted; ``capture``: see :func:`run_episode`."""
     desc = desc or f"eval {cfg.task} {cfg.condition} {'expert' if cfg.expert else ('bc+r' if cfg.encoder else 'bc')}"
-    out = map_episodes(cfg, _worker_run, manifold, capture, desc)
+    out = map_episodes(cfg, _worker_run, manifold, capture, desc, pool)
     return sorted(out, key=lambda r: r["episode"])
 
 
 def map_episodes(cfg: EvalConfig, fn: Callable[[int], Any], manifold: np.ndarray | None = None,
-                 capture: bool = False, desc: str = "episodes") -> list[Any]:
+                 capture: bool = False, desc: str = "episodes", pool: EvalPool | None = None) -> list[Any]:
     """``[fn(i) for i in range(cfg.episodes)]``, in ``cfg.workers`` spawned processes set up by ``_worker_init``.
 
     ``fn`` must be a module-level function (it is pickled by name) that reads the worker's
-    agent and env from ``_W``. The run folders are loaded here first, so that a missing or
-    corrupt checkpoint raises its own error at once instead of inside every worker.
+    agent and env from ``_W``. With ``pool``, its workers run them (and ``cfg.workers`` is
+    not used); otherwise a pool is started for this call alone. The run folders are loaded
+    here first, so that a missing or corrupt checkpoint raises its own error at once
+    instead of inside every worker.
     """
     n = cfg.episodes
     check_task(cfg)
-    if cfg.workers == 1:
+    if pool is None and cfg.workers == 1:
         _worker_init(cfg, manifold, capture)
         return [fn(i) for i in tqdm(range(n), desc=desc, unit="ep")]
     _make_agent(cfg)
-    # A ProcessPoolExecutor whose initializer fails raises BrokenProcessPool; an mp.Pool would
-    # respawn the failing workers forever.
-    ctx = mp.get_context("spawn")  # forking after a GL context exists hangs the child
-    with ProcessPoolExecutor(min(cfg.workers, n), mp_context=ctx, initializer=_worker_init,
-                             initargs=(cfg, manifold, capture)) as pool:
-        return list(tqdm(pool.map(fn, range(n)), total=n, desc=desc, unit="ep"))
+    if pool is not None:
+        return pool.map(fn, (cfg, manifold, capture), n, desc)
+    with EvalPool(min(cfg.workers, n)) as own:
+        return own.map(fn, (cfg, manifold, capture), n, desc)
 
 
 def summarize(cfg: EvalConfig, records: list[dict[str, Any]], solved: set[int] | None = None) -> dict[str, Any]:
@@ -236,8 +310,9 @@ def summarize(cfg: EvalConfig, records: list[dict[str, Any]], solved: set[int] |
     return summary
 
 
-def evaluate(cfg: EvalConfig, manifold: np.ndarray | None = None) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """Run the episodes, write ``out`` (summary JSON) and ``out.jsonl`` (one record per episode)."""
+def evaluate(cfg: EvalConfig, manifold: np.ndarray | None = None,
+             pool: EvalPool | None = None) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Run the episodes (in ``pool``'s workers, if given), write ``out`` (summary JSON) and ``out.jsonl``."""
     from b2m.models.checkpoint import write_json
 
     solved = None
@@ -247,7 +322,7 @@ def evaluate(cfg: EvalConfig, manifold: np.ndarray | None = None) -> tuple[dict[
         ref = json.loads(Path(cfg.solved_by).read_text())
         solved = set(ref["solved_seeds_list"])
     t0 = time.perf_counter()
-    records = run_episodes(cfg, manifold)
+    records = run_episodes(cfg, manifold, pool=pool)
     wall = time.perf_counter() - t0
     summary = summarize(cfg, records, solved)
     summary["wall_s"] = wall
