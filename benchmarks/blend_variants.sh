@@ -8,21 +8,27 @@
 # Environment: BLENDS (default "linear tangent"); DENSITY_SUFFIX, appended to the density run's name
 # ("-ensemble" for a `--preset paper-ensemble` folder, whose BC+R uses density-<task>-ensemble):
 #   BLENDS=tangent DENSITY_SUFFIX=-ensemble bash benchmarks/blend_variants.sh results-ensemble 1 2
+# PERSIST=K passes `--gate-persist K` to BC+R (names end in -pK); SKIP_BC=1 skips the BC cells (they do not
+# depend on the blend or the gate):
+#   PERSIST=3 SKIP_BC=1 bash benchmarks/blend_variants.sh results 0 1 2
 set -euo pipefail
 R=${1:-results}; shift || true
 SEEDS=${*:-1 2}
-BLENDS=${BLENDS:-linear tangent}; SUFFIX=${DENSITY_SUFFIX:-}
+BLENDS=${BLENDS:-linear tangent}; SUFFIX=${DENSITY_SUFFIX:-}; PERSIST=${PERSIST:-1}; SKIP_BC=${SKIP_BC:-}
 export MUJOCO_GL=egl
 B=.venv/bin/b2m; RUNS=$R/runs; OUT=$R/blend; mkdir -p $OUT
 source benchmarks/common.sh
 cell() {  # seed, label, task, policy, density, condition
   local s=$1 label=$2 task=$3 pol=$4 den=$5$SUFFIX c=$6 tag=${SUFFIX#-}
-  $B eval --task $task --condition $c --policy $RUNS/$pol --seed $s --out $OUT/s$s-$label-bc.json > /dev/null
-  show $OUT/s$s-$label-bc.json "seed $s $label BC:"
+  [ "$PERSIST" = 1 ] || tag=${tag:+$tag-}p$PERSIST
+  if [ -z "$SKIP_BC" ]; then
+    $B eval --task $task --condition $c --policy $RUNS/$pol --seed $s --out $OUT/s$s-$label-bc.json > /dev/null
+    show $OUT/s$s-$label-bc.json "seed $s $label BC:"
+  fi
   for blend in $BLENDS; do
     local f=$OUT/s$s-$label-$blend${tag:+-$tag}.json
     $B eval --task $task --condition $c --policy $RUNS/$pol --encoder $RUNS/encoder --density $RUNS/$den \
-       --blend $blend --seed $s --out $f > /dev/null
+       --blend $blend --gate-persist $PERSIST --seed $s --out $f > /dev/null
     show $f "seed $s $label BC+R $blend${tag:+ $tag}:"
   done
 }

@@ -237,6 +237,19 @@ def test_gate_is_monotone(mode):
     assert gate(float("nan")) == 0.0
 
 
+def test_gate_persist_acts_only_on_dips_that_last():
+    calib = {"eps_log": 0.0}
+    lr = np.array([5.0, -5.0, 5.0, -5.0, -5.0, -5.0, -5.0, 5.0, float("nan"), float("nan"), float("nan")])
+    one, three = Gate(GateConfig(), calib), Gate(GateConfig(persist=3), calib)
+    assert np.allclose(one.over_episode(lr), [one(float(v)) for v in lr])  # persist 1: the paper's gate, step by step
+    low = three.over_episode(lr) < 0.5
+    # a 1-step dip is ignored; a 4-step one counts from its 3rd step until the first high step after it
+    assert low.tolist() == [False, False, False, False, False, True, True, False, False, False, True]
+    assert three.over_episode(lr[1:2])[0] < 0.5  # the window starts at the episode's first step
+    with pytest.raises(ValueError, match="gate persist must be a whole number of steps >= 1"):
+        GateConfig(persist=0)
+
+
 def test_tangent_blend_never_cancels_and_matches_the_ends():
     from b2m.recovery.policy import blend_translation
 

@@ -10,7 +10,7 @@ def test_reproduce_smoke_end_to_end(tmp_path):
     md = (out / "results.md").read_text()
     # Tables parse: every row of Table I has 7 cells, and every cell with a rate has an interval.
     rows = [line for line in md.splitlines() if line.startswith("| ") and "%" in line]
-    assert len(rows) >= 18  # 13 cells of the paper's tables + 5 of BC+R tangent
+    assert len(rows) >= 23  # 13 cells of the paper's tables + 5 of BC+R tangent + 5 of BC+R persist
     for line in rows:
         for cell in line.strip("|").split("|"):
             m = re.fullmatch(r"\s*(\d+)% \[(\d+), (\d+)\]\s*", cell)
@@ -18,9 +18,12 @@ def test_reproduce_smoke_end_to_end(tmp_path):
                 rate, lo, hi = map(int, m.groups())
                 assert lo <= rate <= hi
     res = json.loads((out / "results.json").read_text())
-    assert len(res["cells"]) == 18 and res["encoder"]["datasets"]
-    tangent = [c for c in res["cells"] if c["method"] == "BC+R tangent"]
-    assert len(tangent) == 5 and "BC+R tangent" in md and "paper's method" in md
+    assert len(res["cells"]) == 23 and res["encoder"]["datasets"]
+    for row in ("BC+R tangent", "BC+R persist"):
+        assert len([c for c in res["cells"] if c["method"] == row]) == 5 and row in md
+    assert "paper's method" in md and "`b2m eval --gate-persist 3`" in md
+    persist = json.loads((out / "evals" / "pick-and-drop-perturbed-BCpR-persist.json").read_text())["config"]
+    assert persist["gate_persist"] == 3 and persist["blend"] == "linear"
     for rel in res["figures"].values():
         assert (out / rel).stat().st_size > 0
     assert {"latent_map", "density_slice", "success_bars", "traces_perturbed"} <= set(res["figures"])
@@ -42,7 +45,7 @@ def test_reproduce_with_a_density_ensemble_and_the_tangent_blend(tmp_path, monke
 
     # the smoke preset with paper-ensemble's method: the best 2 of 3 density seeds averaged, tangent blend
     monkeypatch.setitem(reproduce.PRESETS, "smoke", replace(reproduce.PRESETS["smoke"], density_seeds=3, density_keep=2,
-                                                           blend="tangent", extra_blends=(), videos=0))
+                                                           blend="tangent", extra_rows=(), videos=0))
     out = tmp_path / "results"
     assert main(["reproduce", "--preset", "smoke", "--out", str(out)]) == 0
     for task in ("pick-and-drop", "push"):

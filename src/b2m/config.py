@@ -378,12 +378,16 @@ class ScoreConfig:
     """Gate offset; default: calibrated on the density's held-out demonstrations."""
     tau: float | None = None
     """Gate temperature; default 0.5."""
+    gate_persist: int = 1
+    """The gate reads the highest log rho of the last this many steps (as `b2m eval --gate-persist`); 1: this step's."""
     plot_episodes: int = 8
     """Episodes drawn in log_rho.png."""
 
     def __post_init__(self) -> None:
         if self.tau is not None and not self.tau > 0:
             raise ValueError(f"--tau must be > 0, got {self.tau}")
+        if self.gate_persist < 1:
+            raise ValueError(f"--gate-persist must be >= 1 (steps), got {self.gate_persist}")
         if self.plot_episodes < 0:
             raise ValueError(f"--plot-episodes must be >= 0, got {self.plot_episodes}")
 
@@ -453,6 +457,9 @@ class EvalConfig:
     blend: str = "linear"
     """'linear': rho_bar * pi + (1 - rho_bar) * pi_R (the paper's); 'tangent': only the part of pi that descends the
     density is faded out, so that BC and recovery cannot cancel (see the README)."""
+    gate_persist: int = 1
+    """The gate reads the highest log rho of the episode's last this many steps, so that recovery acts only on dips
+    that last (b2m's variant; 3 measured best with the linear blend, see the README). 1: this step's, as the paper."""
     gripper_threshold: float | None = None
     """p(close) at which BC closes the gripper; default: calibrated when the policy was trained (0.5: the authors')."""
     release_threshold: float | None = None
@@ -490,6 +497,8 @@ class EvalConfig:
             raise ValueError(f"--gate-mode must be 'log' or 'density', got {self.gate_mode!r}")
         if self.blend not in ("linear", "tangent"):
             raise ValueError(f"--blend must be 'linear' or 'tangent', got {self.blend!r}")
+        if self.gate_persist < 1:
+            raise ValueError(f"--gate-persist must be >= 1 (steps), got {self.gate_persist}")
 
 
 @dataclass(frozen=True)
@@ -528,6 +537,8 @@ class CollectRolloutsConfig:
     """Perturbation protocol (used when --condition perturbed)."""
     blend: str = "linear"
     """BC+recovery blend, as in `b2m eval --blend`."""
+    gate_persist: int = 1
+    """Steps a log-rho dip must last before recovery acts, as in `b2m eval --gate-persist`."""
 
     def __post_init__(self) -> None:
         _check_fraction("--valid-fraction", self.valid_fraction)
@@ -538,7 +549,8 @@ class CollectRolloutsConfig:
     def eval_config(self) -> EvalConfig:
         return EvalConfig(task=self.task, policy=self.policy, encoder=self.encoder, density=self.density,
                           condition=self.condition, episodes=self.episodes, seed=self.seed, workers=self.workers,
-                          perturbation=self.perturbation, blend=self.blend, out=self.out.with_suffix(".json"))
+                          perturbation=self.perturbation, blend=self.blend, gate_persist=self.gate_persist,
+                          out=self.out.with_suffix(".json"))
 
 
 @dataclass(frozen=True)

@@ -49,8 +49,19 @@ class Preset:
     density_seeds: int = 1  # > 1: that many density seeds per task, averaged by `b2m ensemble`
     density_keep: int | None = None  # with density_seeds > 1: average only the best this many by valid NLL (--keep)
     blend: str = "linear"  # BC+R's blend, as in `b2m eval --blend`: the paper's, so that BC+R is the paper's method
-    # More BC+R rows, the same density with another blend each ("BC+R tangent"): b2m's blend beside the paper's.
-    extra_blends: tuple[str, ...] = ("tangent",)
+    # More BC+R rows ("BC+R tangent", ...), the same BC, encoder and density with one of b2m's variants each
+    # (EXTRA_ROWS), beside the paper's method.
+    extra_rows: tuple[str, ...] = ("tangent", "persist")
+
+
+# The extra rows' `b2m eval` settings, and what results.md says of each.
+EXTRA_ROWS: dict[str, tuple[dict[str, Any], str]] = {
+    "tangent": ({"blend": "tangent"}, "the `tangent` blend (b2m's own, not the paper's: `b2m eval --blend tangent`; "
+                                      "see the README)"),
+    "persist": ({"blend": "linear", "gate_persist": 3},
+                "the paper's linear blend and a gate that acts only on a dip of log rho that lasts 3 steps (b2m's own, "
+                "not the paper's: `b2m eval --gate-persist 3`; see the README)"),
+}
 
 
 PRESETS = {
@@ -59,10 +70,11 @@ PRESETS = {
     "paper-resnet18": Preset(6, 800, 120, 60, 3000, 1250, 4000, 100, policy_backbone="resnet18", policy_precision="fp32"),
     # b2m's best measured recovery (README, "A density ensemble"): per task, the best 3 of 5 density seeds by valid
     # NLL (README, "Choosing the members"), averaged, and the tangent blend.
-    "paper-ensemble": Preset(6, 800, 120, 60, 3000, 5000, 4000, 100, density_seeds=5, density_keep=3, blend="tangent"),
+    "paper-ensemble": Preset(6, 800, 120, 60, 3000, 5000, 4000, 100, density_seeds=5, density_keep=3, blend="tangent",
+                             extra_rows=()),
     # A first look. Measured: 4.0 min (13 cells, 2 Intel cores with AMX); 8.3 min (18 cells, 2 AMD cores without
     # AMX), 5.8 min there with one worker pool for all cells and a 32-channel encoder (README, "Results").
-    "quick": Preset(6, 300, 40, 20, 400, 400, 400, 20, eval_every=100, encoder_channels=32),
+    "quick": Preset(6, 300, 40, 20, 400, 400, 400, 20, eval_every=100, encoder_channels=32, extra_rows=("tangent",)),
     "smoke": Preset(2, 30, 3, 2, 6, 6, 6, 2, batch_size=8, eval_every=6, videos=1),
 }
 
@@ -177,15 +189,16 @@ class Pipeline:
         return f"ensemble density-{task}" if self.p.density_seeds > 1 else f"train density-{task}"
 
     def methods(self) -> tuple[str, ...]:
-        """The policies of every row: BC, BC+R (the preset's blend), one BC+R per other extra blend."""
-        return ("BC", "BC+R", *(f"BC+R {b}" for b in self.p.extra_blends if b != self.p.blend))
+        """The policies of every row: BC, BC+R (the preset's blend), one BC+R per extra row."""
+        return ("BC", "BC+R", *(f"BC+R {r}" for r in self.p.extra_rows))
 
     @staticmethod
     def slug(method: str) -> str:
         return method.replace("+", "p").replace(" ", "-")  # BC+R tangent -> BCpR-tangent
 
-    def blend_of(self, method: str) -> str:
-        return method.split(" ", 1)[1] if " " in method else self.p.blend
+    def variant_of(self, method: str) -> dict[str, Any]:
+        """The `b2m eval` settings of a BC+R row: the preset's blend, or an extra row's."""
+        return EXTRA_ROWS[method.split(" ", 1)[1]][0] if " " in method else {"blend": self.p.blend}
 
     def cells(self) -> list[tuple[str, str, str, str]]:
         """(task, row, method, condition) for every evaluated cell."""
@@ -208,7 +221,7 @@ class Pipeline:
         if method == "expert":
             return C.EvalConfig(expert=True, **kw)
         if method.startswith("BC+R"):
-            kw.update(encoder=r / "encoder", density=self.density_run(task), blend=self.blend_of(method))
+            kw.update(encoder=r / "encoder", density=self.density_run(task), **self.variant_of(method))
         if cond == "perturbed":  # also report the rates over the seeds this policy solved nominally
             kw["solved_by"] = self.out / "evals" / f"{task}-{row.replace('perturbed', 'nominal')}-BC.json"
         return C.EvalConfig(policy=bc, **kw)
@@ -326,9 +339,8 @@ class Pipeline:
         else:
             notes.append("BC+R is the paper's method (pi_R and the gate in the authors' code's forms): one density "
                          "and the linear blend `rho_bar * pi + (1 - rho_bar) * pi_R` (`b2m eval --blend linear`).")
-        for b in (m.split(" ", 1)[1] for m in self.methods() if " " in m):
-            own = " (b2m's own, not the paper's: `b2m eval --blend tangent`; see the README)" if b == "tangent" else ""
-            notes.append(f"BC+R {b} is the same BC, encoder and density with the `{b}` blend{own}.")
+        for r in self.p.extra_rows:
+            notes.append(f"BC+R {r} is the same BC, encoder and density with {EXTRA_ROWS[r][1]}.")
         note = " ".join(notes)
         write_report(self.out, self.cfg, results, PAPER, diag, dens, calib, figs, wall, self.stage_wall, note)
 

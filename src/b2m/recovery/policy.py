@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -47,8 +48,14 @@ class GateConfig:
     blend: Literal["linear", "tangent"] = "linear"
     """'linear': rho_bar * pi + (1 - rho_bar) * pi_R (the paper's). 'tangent': pi minus (1 - rho_bar) times the
     part of pi that descends the density, plus (1 - rho_bar) * pi_R, so that BC and pi_R never cancel."""
+    persist: int = 1
+    """The gate reads the highest log rho of the episode's last ``persist`` steps, so that recovery acts only on a
+    dip that lasts that many steps (b2m's variant; 3 measured best with the linear blend). 1: this step's alone, as
+    in the paper and the authors' code."""
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.persist, int) and self.persist >= 1):
+            raise ValueError(f"gate persist must be a whole number of steps >= 1, got {self.persist!r}")
         if self.mode not in ("log", "density"):
             raise ValueError(f"gate mode must be 'log' or 'density', got {self.mode!r}")
         if self.blend not in ("linear", "tangent"):
@@ -62,13 +69,22 @@ class Gate:
 
     def __init__(self, cfg: GateConfig, calibration: dict[str, float] | None = None) -> None:
         calib = calibration or {}
-        self.mode, self.blend = cfg.mode, cfg.blend
+        self.mode, self.blend, self.persist = cfg.mode, cfg.blend, cfg.persist
         if cfg.mode == "log":
             self.eps = cfg.eps if cfg.eps is not None else _need(calib, "eps_log")
             self.tau = cfg.tau if cfg.tau is not None else 0.5
         else:
             self.eps = cfg.eps if cfg.eps is not None else -_need(calib, "eps_density")
             self.tau = cfg.tau if cfg.tau is not None else 0.5 * _need(calib, "eps_density")
+
+    def over_episode(self, log_rho: np.ndarray) -> np.ndarray:
+        """rho_bar at every step of one episode's log rho (T,), as ``Recovery.assess`` gives it step by step."""
+        lr = np.asarray(log_rho, float)
+        k = self.persist
+        # max over lr[t-k+1 .. t], the window clipped at the episode's start
+        window = np.stack([np.concatenate([np.full(min(j, len(lr)), -np.inf), lr[:max(len(lr) - j, 0)]])
+                           for j in range(k)])  # (k, T)
+        return np.array([self(float(v)) for v in np.fmax.reduce(window, axis=0)])  # fmax: NaN loses, as in assess
 
     def __call__(self, log_rho: float) -> float:
         if not math.isfinite(log_rho):
@@ -200,6 +216,7 @@ class Recovery:
         # act() scores one latent per step: build those mixtures once (0.1-0.2 ms a step otherwise)
         self._mix1 = {g: make_mixture(*p) for g, p in self._cache.items()}
         self._ever_closed = bool(ever_closed)  # for a 3-phase density: has this episode's gripper closed yet?
+        self._recent: deque[float] = deque(maxlen=self.gate.persist)  # this episode's last log rho, for the gate
 
     def require_reset(self) -> None:
         if self._cache is None:
@@ -230,7 +247,9 @@ class Recovery:
         with torch.no_grad():
             z = self.encoder(x)[0]
         rec, log_rho, degenerate = self.recovery(self.density, mix, z)
-        return {"log_rho": log_rho, "rho_bar": self.gate(log_rho), "z": z.numpy().copy(), "recovery_action": rec,
+        self._recent.append(log_rho)  # NaN (a degenerate step) never wins max() over a finite value before it
+        gated = log_rho if self.gate.persist == 1 else max(self._recent, key=lambda v: -math.inf if math.isnan(v) else v)
+        return {"log_rho": log_rho, "rho_bar": self.gate(gated), "z": z.numpy().copy(), "recovery_action": rec,
                 "zero_gradient": degenerate}
 
     def blend(self, obs: dict[str, Any], base_action, x: torch.Tensor | None = None) -> tuple[np.ndarray, dict[str, Any]]:
