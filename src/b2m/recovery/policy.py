@@ -236,7 +236,10 @@ class Recovery:
 
     def assess(self, obs: dict[str, Any], x: torch.Tensor | None = None) -> dict[str, Any]:
         """z = E(s), log rho, rho_bar and pi_R at ``obs``; ``x`` is its image batch if the caller already checked
-        ``obs`` and made it (``AugmentedPolicy.act``)."""
+        ``obs`` and made it (``AugmentedPolicy.act``).
+
+        Call it once per step, in order, after ``reset``: the gate's window (``GateConfig.persist``) and a 3-phase
+        density's "has the gripper closed yet" both remember the episode's earlier steps."""
         self.require_reset()
         if x is None:
             _check_obs(obs)
