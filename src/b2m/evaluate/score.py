@@ -40,7 +40,8 @@ def score(cfg: ScoreConfig) -> dict[str, Any]:
                          "ood_fraction": float(len(ood) / n), "first_ood_step": int(ood[0]) if len(ood) else None,
                          "log_rho": [round(float(v), 4) for v in l], "rho_bar": [round(float(v), 4) for v in r]})
     summary = {"data": str(cfg.data), "encoder": str(cfg.encoder), "density": str(cfg.density),
-               "gate": {"eps": rec.gate.eps, "tau": rec.gate.tau, "persist": rec.gate.persist}, "episodes": len(episodes), "steps": int(len(lr)),
+               "gate": {"eps": rec.gate.eps, "tau": rec.gate.tau, "persist": rec.gate.persist},
+               "episodes": len(episodes), "steps": int(len(lr)),
                "ood_step_fraction": float((rb < 0.5).mean()),
                "episodes_with_ood_steps": sum(e["first_ood_step"] is not None for e in episodes)}
     out = Path(cfg.out)

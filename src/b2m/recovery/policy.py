@@ -77,14 +77,17 @@ class Gate:
             self.eps = cfg.eps if cfg.eps is not None else -_need(calib, "eps_density")
             self.tau = cfg.tau if cfg.tau is not None else 0.5 * _need(calib, "eps_density")
 
+    def windowed(self, recent) -> float:
+        """The log rho the gate reads, from this episode's log rho so far (the last ``persist`` of them count).
+
+        The highest one; a NaN (a degenerate step) loses to any finite value, and is read only if all are NaN.
+        """
+        return float(np.fmax.reduce(np.asarray(recent, float)[-self.persist:]))
+
     def over_episode(self, log_rho: np.ndarray) -> np.ndarray:
         """rho_bar at every step of one episode's log rho (T,), as ``Recovery.assess`` gives it step by step."""
         lr = np.asarray(log_rho, float)
-        k = self.persist
-        # max over lr[t-k+1 .. t], the window clipped at the episode's start
-        window = np.stack([np.concatenate([np.full(min(j, len(lr)), -np.inf), lr[:max(len(lr) - j, 0)]])
-                           for j in range(k)])  # (k, T)
-        return np.array([self(float(v)) for v in np.fmax.reduce(window, axis=0)])  # fmax: NaN loses, as in assess
+        return np.array([self(self.windowed(lr[:t + 1])) for t in range(len(lr))])
 
     def __call__(self, log_rho: float) -> float:
         if not math.isfinite(log_rho):
@@ -250,10 +253,9 @@ class Recovery:
         with torch.no_grad():
             z = self.encoder(x)[0]
         rec, log_rho, degenerate = self.recovery(self.density, mix, z)
-        self._recent.append(log_rho)  # NaN (a degenerate step) never wins max() over a finite value before it
-        gated = log_rho if self.gate.persist == 1 else max(self._recent, key=lambda v: -math.inf if math.isnan(v) else v)
-        return {"log_rho": log_rho, "rho_bar": self.gate(gated), "z": z.numpy().copy(), "recovery_action": rec,
-                "zero_gradient": degenerate}
+        self._recent.append(log_rho)
+        return {"log_rho": log_rho, "rho_bar": self.gate(self.gate.windowed(self._recent)), "z": z.numpy().copy(),
+                "recovery_action": rec, "zero_gradient": degenerate}
 
     def blend(self, obs: dict[str, Any], base_action, x: torch.Tensor | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """The recovery-augmented action for ``obs`` and the base policy's ``base_action`` (4,)."""
