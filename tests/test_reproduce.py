@@ -22,6 +22,7 @@ def test_reproduce_smoke_end_to_end(tmp_path):
     for row in ("BC+R tangent", "BC+R persist"):
         assert len([c for c in res["cells"] if c["method"] == row]) == 5 and row in md
     assert "paper's method" in md and "`b2m eval --gate-persist 3`" in md
+    assert "too small to show the method's effect" in md.split("## Table I")[0]  # said before the tables
     persist = json.loads((out / "evals" / "pick-and-drop-perturbed-BCpR-persist.json").read_text())["config"]
     assert persist["gate_persist"] == 3 and persist["blend"] == "linear"
     for rel in res["figures"].values():

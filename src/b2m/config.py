@@ -84,7 +84,7 @@ class CollectExploreConfig:
     episodes: int = 6
     """Exploration episodes (the paper: 6 trajectories)."""
     steps_per_episode: int = 800
-    """Steps per episode: 6 x 800 = 4800 steps. The paper had 1741; more data measured better (README)."""
+    """Steps per episode: 6 x 800 = 4800 steps. The paper had 1741; more data measured better (docs/results.md)."""
     seed: int = 0
     """Seed of the run."""
     out: Path = Path("data/explore.hdf5")
@@ -163,7 +163,7 @@ class TrainEncoderConfig:
     """Weight of the anchor term mean ||E(o_0)||^2."""
     channels: int = 64
     """Channels of the encoder's first four conv layers (the paper: 64). 32 trains about 3x faster on a CPU and is as
-    accurate offline, but BC+R lost about 10 nominal points with it (README, "A narrower encoder")."""
+    accurate offline, but BC+R lost about 10 nominal points with it (docs/results.md, "A narrower encoder")."""
     eval_every: int = 250
     """Evaluate on the valid episodes (and keep the best) every this many steps."""
     precision: str = "fp32"
@@ -286,7 +286,7 @@ class TrainDensityConfig:
     o0_mean_image: bool = False
     """Centre o_0 on the per-pixel mean of the training first images instead of on 0.5 (b2m's variant, not the
     default: the MDN learns to read o_0 on more seeds, with a better valid NLL and AUROC, but it rescued about
-    half as many perturbed episodes; see the README, "A density that reads o_0 sooner")."""
+    half as many perturbed episodes; see docs/results.md, "A density that reads o_0 sooner")."""
     calibration_quantile: float = 0.05
     """eps is calibrated as this quantile of log rho over held-out demonstration latents."""
     eval_every: int = 250
@@ -332,7 +332,7 @@ class EnsembleDensityConfig:
     """Run folder of the ensemble (a density run: pass it to `b2m eval --density`)."""
     keep: int | None = None
     """Average only this many members, those with the best valid NLL on --data's held-out episodes (default: all).
-    Train more seeds than you keep: a seed whose MDN never learned to read o_0 blurs the average (README,
+    Train more seeds than you keep: a seed whose MDN never learned to read o_0 blurs the average (docs/results.md,
     "Choosing the members")."""
     calibration_quantile: float = 0.05
     """eps is calibrated as this quantile of the ensemble's log rho over held-out demonstration latents."""
@@ -563,7 +563,8 @@ class ReproduceConfig:
     """'paper' (the paper's data sizes, 100 trials per cell), 'paper-resnet18' (the same with the paper's ResNet18
     BC, 1250 steps: about twice as long), 'paper-ensemble' (the same with the best 3 of 5 density seeds per task
     averaged by `b2m ensemble`, and the tangent blend: b2m's best measured recovery; 8 more density trainings),
-    'quick' (small data and budgets, a 32-channel encoder: 4-6 min) or 'smoke' (tiny, for CI)."""
+    'quick' (a first look at every stage, plot and video on small data and budgets: 4.7 min on 2 AMD cores; too small
+    to show the method's effect) or 'smoke' (tiny, for CI)."""
     seed: int = 0
     """Seed of data collection, training and evaluation."""
     force: bool = False

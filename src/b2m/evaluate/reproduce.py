@@ -52,6 +52,7 @@ class Preset:
     # More BC+R rows ("BC+R tangent", ...), the same BC, encoder and density with one of b2m's variants each
     # (EXTRA_ROWS), beside the paper's method.
     extra_rows: tuple[str, ...] = ("tangent", "persist")
+    caveat: str = ""  # said first in results.md: what this preset's numbers cannot show
 
 
 # The extra rows' `b2m eval` settings, and what results.md says of each.
@@ -64,18 +65,25 @@ EXTRA_ROWS: dict[str, tuple[dict[str, Any], str]] = {
 }
 
 
+# What results.md says first for the small presets.
+SMALL_PRESET = ("**This preset is too small to show the method's effect:** its encoder, BCs and densities train on a "
+                "fraction of the paper's data and steps, so BC and BC+R may both fail every episode. It shows every stage, "
+                "table, plot and video; the `paper` preset makes the measurements.")
+
 PRESETS = {
     "paper": Preset(6, 800, 120, 60, 3000, 5000, 4000, 100),
-    # The paper's BC backbone. 1250 steps of ResNet18 take ~11 min per BC here in fp32, as measured in the README.
+    # The paper's BC backbone. 1250 steps of ResNet18 take ~11 min per BC here in fp32, as measured in docs/results.md.
     "paper-resnet18": Preset(6, 800, 120, 60, 3000, 1250, 4000, 100, policy_backbone="resnet18", policy_precision="fp32"),
-    # b2m's best measured recovery (README, "A density ensemble"): per task, the best 3 of 5 density seeds by valid
-    # NLL (README, "Choosing the members"), averaged, and the tangent blend.
+    # b2m's best measured recovery (docs/results.md, "A density ensemble"): per task, the best 3 of 5 density seeds by valid
+    # NLL (docs/results.md, "Choosing the members"), averaged, and the tangent blend.
     "paper-ensemble": Preset(6, 800, 120, 60, 3000, 5000, 4000, 100, density_seeds=5, density_keep=3, blend="tangent",
                              extra_rows=()),
-    # A first look. Measured: 4.0 min (13 cells, 2 Intel cores with AMX); 8.3 min (18 cells, 2 AMD cores without
-    # AMX), 5.8 min there with one worker pool for all cells and a 32-channel encoder (README, "Results").
-    "quick": Preset(6, 300, 40, 20, 400, 400, 400, 20, eval_every=100, encoder_channels=32, extra_rows=("tangent",)),
-    "smoke": Preset(2, 30, 3, 2, 6, 6, 6, 2, batch_size=8, eval_every=6, videos=1),
+    # A first look at every stage, plot and video, not at the method's effect: its 20-episode cells on 40
+    # demonstrations mean little. Measured on 2 AMD cores without AMX: 5.7 min with 400 BC steps and the tangent
+    # row (18 cells), so it trains 300 BC steps and evaluates the paper's rows only (docs/results.md, "quick").
+    "quick": Preset(6, 300, 40, 20, 400, 300, 400, 20, eval_every=100, encoder_channels=32, extra_rows=(),
+                    caveat=SMALL_PRESET),
+    "smoke": Preset(2, 30, 3, 2, 6, 6, 6, 2, batch_size=8, eval_every=6, videos=1, caveat=SMALL_PRESET),
 }
 
 
@@ -329,7 +337,7 @@ class Pipeline:
         metrics = {t: json.loads((self.density_run(t) / "metrics.json").read_text()) for t in tasks}
         dens = {t: m["best_valid"] if "best_valid" in m else m["valid_nll"] for t, m in metrics.items()}  # ensemble: valid_nll
         calib = {t: json.loads((self.density_run(t) / "config.json").read_text())["calibration"] for t in tasks}
-        notes = []
+        notes = [self.p.caveat] if self.p.caveat else []
         if self.p.density_seeds > 1 or self.p.blend != "linear":
             seeds = (f"the best {self.p.density_keep} of {self.p.density_seeds} density seeds by valid NLL"
                      if self.p.density_keep else f"{self.p.density_seeds} density seeds")

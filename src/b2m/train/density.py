@@ -122,7 +122,7 @@ def weak_members(runs, member_nll: list[float], gap: float = 0.5) -> list[str]:
 
     Such a member has usually not learned to read o_0 (its NLL stays near the marginal's), and it
     blurs the average: on the AMD machine's models an ensemble with two of them rescued 30% of
-    the perturbed episodes, the best three of five seeds by valid NLL 36% (README, "Choosing the members").
+    the perturbed episodes, the best three of five seeds by valid NLL 36% (docs/results.md, "Choosing the members").
     """
     best = min(member_nll)
     return [f"warning: {run}: valid NLL {v:.3f} is {v - best:.2f} nats worse than the best member's ({best:.3f}); "
