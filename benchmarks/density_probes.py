@@ -8,7 +8,8 @@
 For each density run (paths under ``--results``, all on ``<results>/runs/encoder``) it measures,
 without any rollout of the policy: the valid NLL of its training, the OOD AUROC of log rho and
 recovery alone (the method benchmark's probes: ``--probes`` displaced held-out demonstration
-states, seed 0), and the same two restricted to open-gripper states, the ones a perturbation
+states, seed 0; the AUROC also over the displaced states at least 5 cm from their episode's
+whole path), and the same two restricted to open-gripper states, the ones a perturbation
 produces. ``--evals`` pairs each density with an existing `b2m eval` JSON of BC+R under
 `perturbed` (same order), whose drop rate is printed beside the probes.
 Writes ``benchmarks/results/density-probes.json``.
@@ -44,8 +45,13 @@ def main() -> None:
             rec = load_recovery(a.results / "runs" / "encoder", a.results / d)
             m = json.loads((a.results / d / "metrics.json").read_text())
             # an ensemble run (`b2m ensemble`) was not trained: its metrics.json holds its valid NLL only
+            ood = ood_auroc(rec, ds, n=2 * a.probes)
             row = {"density": d, "valid_nll": m.get("best_valid", m.get("valid_nll")), "best_step": m.get("best_step"),
-                   "auroc": ood_auroc(rec, ds, n=2 * a.probes)["auroc"],
+                   "auroc": ood["auroc"],
+                   # over the displaced states >= 5 cm from their episode's whole path (see ood_auroc)
+                   "auroc_off_path": ood["auroc_off_path"], "displaced_off_path": ood["displaced_off_path"],
+                   "auroc_by_path_cm": {f"{lo:g}-{'' if hi is None else f'{hi:g}'}": (bn["auroc"], bn["displaced"])
+                                        for bn in ood["auroc_by_path_distance"] for lo, hi in [bn["path_cm"]]},
                    "recovery_alone": recovery_alone(rec, ds, n=a.probes)["success_rate"],
                    # push keeps the gripper closed: no open-gripper states to probe there
                    "auroc_open": ood_auroc(rec, ds, n=2 * a.probes, open_only=True)["auroc"] if has_open else None,

@@ -361,6 +361,9 @@ def test_off_manifold_probes(runs, tiny_demos, tiny_push):
         assert len(opened) == 6 and not any(a.closed for a, _ in opened)
         ood = ood_auroc(rec, ds, n=4, open_only=True)
         assert 0.0 <= ood["auroc"] <= 1.0 and ood["pairs"] == 4
+        bins = ood["auroc_by_path_distance"]  # the bins partition the displaced states
+        assert sum(b["displaced"] for b in bins) == 4 and bins[-1]["path_cm"][1] is None
+        assert all(b["auroc"] is None if b["displaced"] == 0 else 0.0 <= b["auroc"] <= 1.0 for b in bins)
         alone = recovery_alone(rec, ds, n=2, steps=3)
         assert 0.0 <= alone["success_rate"] <= 1.0 and alone["starts"] == 2
     with open_dataset(tiny_push) as ds:  # push keeps the gripper closed: there is no open state (this used to hang)

@@ -87,6 +87,9 @@ def auroc(pos: np.ndarray, neg: np.ndarray) -> float:
     return float((ranks[: len(pos)].sum() - len(pos) * (len(pos) + 1) / 2) / (len(pos) * len(neg)))
 
 
+PATH_BINS_CM = ((0.0, 2.0), (2.0, 3.0), (3.0, 5.0), (5.0, None))  # cm from the path; None: no upper end
+
+
 def ood_auroc(recovery: Recovery, ds: Dataset, n: int = 200, seed: int = 0, off_path: float = 0.05,
               open_only: bool = False) -> dict[str, Any]:
     """AUROC of log rho, demonstrated states against the same states displaced 5-15 cm.
@@ -106,9 +109,17 @@ def ood_auroc(recovery: Recovery, ds: Dataset, n: int = 200, seed: int = 0, off_
     env.close()
     # A state displaced off one demonstrated step can land on a later part of the same path,
     # where the density is rightly high; this subset is displaced off the whole path.
-    off = np.array([b.path_distance for _, b in pairs]) >= off_path
+    dist = np.array([b.path_distance for _, b in pairs])
+    off = dist >= off_path
     out = np.asarray(scores["out"])
-    return {"auroc": auroc(scores["in"], out), "pairs": n,
+    # How the separation grows with the distance from the episode's path: near it, p(z | o_0, g), which
+    # pools every step of the episode, is rightly about as high as on the demonstrated step itself.
+    by_path = []
+    for lo, hi in PATH_BINS_CM:
+        m = (dist * 100 >= lo) & (dist * 100 < (np.inf if hi is None else hi))
+        by_path.append({"path_cm": [lo, hi], "displaced": int(m.sum()),
+                        "auroc": auroc(scores["in"], out[m]) if m.any() else None})
+    return {"auroc": auroc(scores["in"], out), "pairs": n, "auroc_by_path_distance": by_path,
             "log_rho_in_median": float(np.median(scores["in"])), "log_rho_out_median": float(np.median(out)),
             "off_path_m": off_path, "displaced_off_path": int(off.sum()),
             "auroc_off_path": auroc(scores["in"], out[off]) if off.any() else None}
