@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+import torch
 
 import b2m
 from b2m.cli import main
@@ -19,7 +20,8 @@ def runs(tmp_path_factory, tiny_demos, tiny_explore):
     root = tmp_path_factory.mktemp("runs")
     enc, bc, den = root / "enc", root / "bc", root / "den"
     assert main(["train", "encoder", "--data", str(tiny_explore), "--out", str(enc), "--steps", "30",
-                 "--eval-every", "15", "--batch-size", "16", "--channels", "16", "--diagnose-data", str(tiny_demos)]) == 0
+                 "--eval-every", "15", "--batch-size", "16", "--channels", "16", "--augment-shift", "2",
+                 "--diagnose-data", str(tiny_demos)]) == 0
     assert main(["train", "policy", "--data", str(tiny_demos), "--out", str(bc), "--steps", "20",
                  "--eval-every", "10", "--batch-size", "16"]) == 0
     assert main(["train", "density", "--data", str(tiny_demos), "--encoder", str(enc), "--out", str(den),
@@ -178,9 +180,24 @@ def test_encoder_config_errors():
     from b2m.config import TrainEncoderConfig
 
     for kwargs, msg in (({"channels": 0}, "--channels must be >= 1"), ({"max_horizon": 0}, "--max-horizon must be >= 1"),
-                        ({"anchor_weight": -1.0}, "--anchor-weight must be >= 0")):
+                        ({"anchor_weight": -1.0}, "--anchor-weight must be >= 0"),
+                        ({"augment_shift": -1}, "--augment-shift must be >= 0")):
         with pytest.raises(ValueError, match=msg):
             TrainEncoderConfig(**kwargs)
+
+
+def test_shared_shift_moves_both_frames_of_a_pair_alike():
+    from b2m.train.common import random_shift
+
+    rng = np.random.default_rng(0)
+    frames = torch.rand(3, 3, 16, 16)
+    dx, dy = rng.integers(0, 5, 3), rng.integers(0, 5, 3)
+    out = random_shift(torch.cat([frames, frames]), 2, rng, (np.tile(dx, 2), np.tile(dy, 2)))  # (6, 3, 16, 16)
+    assert torch.equal(out[:3], out[3:]) and out.shape == (6, 3, 16, 16)
+    centred = random_shift(frames, 2, rng, (np.full(3, 2), np.full(3, 2)))  # offset = pad: no shift at all
+    assert torch.equal(centred, frames)
+    shifted = random_shift(frames, 2, rng, (np.zeros(3, int), np.full(3, 2)))  # 2 px to the right
+    assert torch.equal(shifted[..., 2:], frames[..., :-2])
 
 
 def test_resumed_run_equals_uninterrupted(tiny_demos, tmp_path, monkeypatch):

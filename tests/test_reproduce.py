@@ -59,3 +59,14 @@ def test_reproduce_with_a_density_ensemble_and_the_tangent_blend(tmp_path, monke
         assert bcr["blend"] == "tangent" and bcr["density"].endswith(f"density-{task}-ensemble")
     assert "b2m's variant, not the paper's" in (out / "results.md").read_text()
     assert "the best 2 of 3 density seeds by valid NLL" in (out / "results.md").read_text()
+
+
+def test_a_field_added_at_its_neutral_value_keeps_the_stage_hash(tmp_path):
+    from b2m import config as C
+    from b2m.evaluate.reproduce import HASH_NEUTRAL, Pipeline
+
+    pl = Pipeline(C.ReproduceConfig(out=tmp_path / "r", preset="smoke"))
+    assert ("TrainEncoderConfig", "augment_shift") in HASH_NEUTRAL
+    assert "augment_shift" not in pl.portable(C.TrainEncoderConfig())  # as the hash was before the field existed
+    assert pl.portable(C.TrainEncoderConfig(augment_shift=2))["augment_shift"] == 2
+    assert pl.portable(C.TrainPolicyConfig(augment_shift=0))["augment_shift"] == 0  # only the listed config's field

@@ -161,6 +161,9 @@ class TrainEncoderConfig:
     """T is drawn uniformly from {1, ..., max_horizon} (the paper: 3)."""
     anchor_weight: float = 1.0
     """Weight of the anchor term mean ||E(o_0)||^2."""
+    augment_shift: int = 0
+    """Random-shift augmentation in pixels (the paper: none, the default): both frames of a pair get the same shift,
+    each anchor its own."""
     channels: int = 64
     """Channels of the encoder's first four conv layers (the paper: 64). 32 trains about 3x faster on a CPU and is as
     accurate offline, but BC+R lost about 10 nominal points with it (docs/results.md, "A narrower encoder")."""
@@ -187,6 +190,8 @@ class TrainEncoderConfig:
             raise ValueError(f"--anchor-weight must be >= 0, got {self.anchor_weight}")
         if self.channels < 1:
             raise ValueError(f"--channels must be >= 1 (the paper: 64), got {self.channels}")
+        if self.augment_shift < 0:
+            raise ValueError(f"--augment-shift must be >= 0 (pixels; 0: none), got {self.augment_shift}")
 
 
 @dataclass(frozen=True)

@@ -87,6 +87,11 @@ PRESETS = {
 }
 
 
+# Config fields added after results folders were made, each with the value that behaves as before it existed.
+# At that value the field stays out of the stage hash, so existing folders keep their finished stages.
+HASH_NEUTRAL: dict[tuple[str, str], Any] = {("TrainEncoderConfig", "augment_shift"): 0}
+
+
 class Pipeline:
     def __init__(self, cfg: C.ReproduceConfig) -> None:
         self.cfg, self.p = cfg, PRESETS[cfg.preset]
@@ -142,6 +147,9 @@ class Pipeline:
 
         d = C.to_json_dict(cfg, path=rel)
         d.pop("workers", None)
+        for (kind, name), neutral in HASH_NEUTRAL.items():
+            if type(cfg).__name__ == kind and d.get(name) == neutral:
+                d.pop(name)
         return d
 
     # ------------------------------------------------------------------ stages

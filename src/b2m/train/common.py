@@ -19,6 +19,7 @@ from typing import Any, Callable
 import numpy as np
 import torch
 from safetensors.torch import load_file
+from torch.nn import functional as F
 from tqdm import tqdm
 
 from b2m.config import to_json_dict
@@ -139,6 +140,22 @@ def _restore_optimizer(opt: torch.optim.Optimizer, tensors: dict[str, torch.Tens
             _, i, k = key.split(".", 2)
             state.setdefault(int(i), {})[k] = v
     opt.load_state_dict({"state": state, "param_groups": opt.state_dict()["param_groups"]})
+
+
+def random_shift(x: torch.Tensor, pad: int, rng: np.random.Generator,
+                 offsets: tuple[np.ndarray, np.ndarray] | None = None) -> torch.Tensor:
+    """DrQ-style augmentation: pad by replication, crop back at a random offset per image.
+
+    ``offsets`` (dx, dy), each (B,) in [0, 2 * pad], replaces the random ones: the encoder shifts
+    both frames of a transition pair alike, so that their latent difference is still the action.
+    """
+    if pad == 0:
+        return x
+    B, _, H, W = x.shape
+    xp = F.pad(x, (pad,) * 4, mode="replicate")
+    dx, dy = offsets if offsets is not None else (rng.integers(0, 2 * pad + 1, B), rng.integers(0, 2 * pad + 1, B))
+    return torch.stack([xp[b, :, dy[b]:dy[b] + H, dx[b]:dx[b] + W] for b in range(B)]).contiguous(
+        memory_format=torch.channels_last)
 
 
 CPUINFO = Path("/proc/cpuinfo")

@@ -6,13 +6,12 @@ from typing import Any
 
 import numpy as np
 import torch
-from torch.nn import functional as F
 
 from b2m.config import TrainPolicyConfig, to_json_dict
 from b2m.data.arrays import FlatEpisodes
 from b2m.models.checkpoint import load_model
 from b2m.models.policy import BCPolicy, PolicyConfig, bc_loss
-from b2m.train.common import Loop, fit, require_demos, start_run, write_calibration
+from b2m.train.common import Loop, fit, random_shift, require_demos, start_run, write_calibration
 
 
 def shifted_pairs(eps: FlatEpisodes, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -23,17 +22,6 @@ def shifted_pairs(eps: FlatEpisodes, k: int) -> tuple[np.ndarray, np.ndarray]:
         img.append(t)
         act.append(t + k)
     return np.concatenate(img), np.concatenate(act)
-
-
-def random_shift(x: torch.Tensor, pad: int, rng: np.random.Generator) -> torch.Tensor:
-    """DrQ-style augmentation: pad by replication, crop back at a random offset per image."""
-    if pad == 0:
-        return x
-    B, _, H, W = x.shape
-    xp = F.pad(x, (pad,) * 4, mode="replicate")
-    dx, dy = rng.integers(0, 2 * pad + 1, B), rng.integers(0, 2 * pad + 1, B)
-    return torch.stack([xp[b, :, dy[b]:dy[b] + H, dx[b]:dx[b] + W] for b in range(B)]).contiguous(
-        memory_format=torch.channels_last)
 
 
 def run(cfg: TrainPolicyConfig) -> dict[str, Any]:
