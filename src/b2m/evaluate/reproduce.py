@@ -66,21 +66,22 @@ EXTRA_ROWS: dict[str, tuple[dict[str, Any], str]] = {
 
 
 # What results.md says first for the small presets.
-SMALL_PRESET = ("**This preset is too small to show the method's effect:** its encoder, BCs and densities train on a "
-                "fraction of the paper's data and steps, so BC and BC+R may both fail every episode. It shows every stage, "
-                "table, plot and video; the `paper` preset makes the measurements.")
+SMALL_PRESET = ("**This preset is too small to show the method's effect:** its encoder, BCs and densities train "
+                "on a fraction of the paper's data and steps, so BC and BC+R may both fail every episode. It shows "
+                "every stage, table, plot and video; the `paper` preset makes the measurements.")
 
 PRESETS = {
     "paper": Preset(6, 800, 120, 60, 3000, 5000, 4000, 100),
-    # The paper's BC backbone. 1250 steps of ResNet18 take ~11 min per BC here in fp32, as measured in docs/results.md.
+    # The paper's BC backbone. 1250 steps of ResNet18 take ~11 min per BC here in fp32 (docs/results.md).
     "paper-resnet18": Preset(6, 800, 120, 60, 3000, 1250, 4000, 100, policy_backbone="resnet18", policy_precision="fp32"),
-    # b2m's best measured recovery (docs/results.md, "A density ensemble"): per task, the best 3 of 5 density seeds by valid
-    # NLL (docs/results.md, "Choosing the members"), averaged, and the tangent blend.
+    # b2m's best measured recovery (docs/results.md, "A density ensemble"): per task, the best 3 of 5 density
+    # seeds by valid NLL (docs/results.md, "Choosing the members"), averaged, and the tangent blend.
     "paper-ensemble": Preset(6, 800, 120, 60, 3000, 5000, 4000, 100, density_seeds=5, density_keep=3, blend="tangent",
                              extra_rows=()),
     # A first look at every stage, plot and video, not at the method's effect: its 20-episode cells on 40
-    # demonstrations mean little. Measured on 2 AMD cores without AMX: 5.7 min with 400 BC steps and the tangent
-    # row (18 cells), so it trains 300 BC steps and evaluates the paper's rows only (docs/results.md, "quick").
+    # demonstrations mean little. On 2 AMD cores without AMX it took 5.7 min with 400 BC steps and the tangent
+    # row (18 cells), and 4.7 min with 300 BC steps and the paper's rows only (docs/results.md, "`quick` now
+    # fits in 5 minutes").
     "quick": Preset(6, 300, 40, 20, 400, 300, 400, 20, eval_every=100, encoder_channels=32, extra_rows=(),
                     caveat=SMALL_PRESET),
     "smoke": Preset(2, 30, 3, 2, 6, 6, 6, 2, batch_size=8, eval_every=6, videos=1, caveat=SMALL_PRESET),
