@@ -27,6 +27,11 @@ from b2m.models.checkpoint import write_json
 from b2m.recovery import load_recovery
 
 
+def _cm_range(lo: float, hi: float | None) -> str:
+    """(2.0, 3.0) -> '2-3'; (5.0, None) -> '5-'."""
+    return f"{lo:g}-" + ("" if hi is None else f"{hi:g}")
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--results", type=Path, default=Path("results"))
@@ -50,8 +55,8 @@ def main() -> None:
                    "auroc": ood["auroc"],
                    # over the displaced states >= 5 cm from their episode's whole path (see ood_auroc)
                    "auroc_off_path": ood["auroc_off_path"], "displaced_off_path": ood["displaced_off_path"],
-                   "auroc_by_path_cm": {f"{lo:g}-{'' if hi is None else f'{hi:g}'}": (bn["auroc"], bn["displaced"])
-                                        for bn in ood["auroc_by_path_distance"] for lo, hi in [bn["path_cm"]]},
+                   "auroc_by_path_cm": {_cm_range(*bn["path_cm"]): (bn["auroc"], bn["displaced"])
+                                        for bn in ood["auroc_by_path_distance"]},
                    "recovery_alone": recovery_alone(rec, ds, n=a.probes)["success_rate"],
                    # push keeps the gripper closed: no open-gripper states to probe there
                    "auroc_open": ood_auroc(rec, ds, n=2 * a.probes, open_only=True)["auroc"] if has_open else None,
