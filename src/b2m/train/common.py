@@ -142,6 +142,11 @@ def _restore_optimizer(opt: torch.optim.Optimizer, tensors: dict[str, torch.Tens
     opt.load_state_dict({"state": state, "param_groups": opt.state_dict()["param_groups"]})
 
 
+def shift_offsets(pad: int, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """n random crop offsets (dx, dy), each in [0, 2 * pad], for ``random_shift``."""
+    return rng.integers(0, 2 * pad + 1, n), rng.integers(0, 2 * pad + 1, n)
+
+
 def random_shift(x: torch.Tensor, pad: int, rng: np.random.Generator,
                  offsets: tuple[np.ndarray, np.ndarray] | None = None) -> torch.Tensor:
     """DrQ-style augmentation: pad by replication, crop back at a random offset per image.
@@ -153,7 +158,7 @@ def random_shift(x: torch.Tensor, pad: int, rng: np.random.Generator,
         return x
     B, _, H, W = x.shape
     xp = F.pad(x, (pad,) * 4, mode="replicate")
-    dx, dy = offsets if offsets is not None else (rng.integers(0, 2 * pad + 1, B), rng.integers(0, 2 * pad + 1, B))
+    dx, dy = offsets if offsets is not None else shift_offsets(pad, B, rng)
     return torch.stack([xp[b, :, dy[b]:dy[b] + H, dx[b]:dx[b] + W] for b in range(B)]).contiguous(
         memory_format=torch.channels_last)
 

@@ -12,7 +12,7 @@ from b2m.config import TrainEncoderConfig, to_json_dict
 from b2m.data.arrays import FlatEpisodes
 from b2m.models.checkpoint import load_model
 from b2m.models.encoder import Encoder, EncoderConfig, anchor_loss, equivariance_loss
-from b2m.train.common import Loop, fit, random_shift, start_run
+from b2m.train.common import Loop, fit, random_shift, shift_offsets, start_run
 
 
 class TransitionPairs:
@@ -64,10 +64,9 @@ def run(cfg: TrainEncoderConfig) -> dict[str, Any]:
         if cfg.augment_shift:
             # both frames of a pair move alike, so that the shift cancels in E(o_j) - E(o_i); the anchors move
             # independently, which asks the start pose to sit at the origin whatever the shift
-            s, n = cfg.augment_shift, cfg.batch_size
-            dx, dy = rng.integers(0, 2 * s + 1, n), rng.integers(0, 2 * s + 1, n)
-            x = random_shift(x, s, rng, (np.tile(dx, 2), np.tile(dy, 2)))  # (2B, 3, H, W)
-            x0 = random_shift(x0, s, rng)
+            dx, dy = shift_offsets(cfg.augment_shift, cfg.batch_size, rng)
+            x = random_shift(x, cfg.augment_shift, rng, (np.tile(dx, 2), np.tile(dy, 2)))  # (2B, 3, H, W)
+            x0 = random_shift(x0, cfg.augment_shift, rng)
         return x, tp.action_sum[k], x0
 
     def loss(b):
