@@ -200,10 +200,12 @@ def test_shared_shift_moves_both_frames_of_a_pair_alike():
     assert torch.equal(shifted[..., 2:], frames[..., :-2])
 
 
-def test_resumed_run_equals_uninterrupted(tiny_demos, tmp_path, monkeypatch):
+@pytest.mark.parametrize("extra", [[], ["--ema-decay", "0.9"]], ids=["plain", "ema"])
+def test_resumed_run_equals_uninterrupted(tiny_demos, tmp_path, monkeypatch, extra):
     import b2m.train.policy as tp
 
-    base = ["train", "policy", "--data", str(tiny_demos), "--eval-every", "4", "--batch-size", "8", "--steps", "8"]
+    base = ["train", "policy", "--data", str(tiny_demos), "--eval-every", "4", "--batch-size", "8", "--steps", "8",
+            *extra]
     assert main(base + ["--out", str(tmp_path / "a")]) == 0
     real, calls = tp.random_shift, {"n": 0}
 
@@ -438,3 +440,40 @@ def test_density_ensemble_command(runs, tiny_demos, tiny_push, tmp_path, capsys)
     assert "exists" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["ensemble", "--members", str(den), "--data", str(tiny_demos), "--encoder", str(enc), "--out", str(tmp_path / "one")])
+
+
+def test_weight_average_warms_up_and_restores_the_model():
+    from b2m.train.common import WeightAverage
+
+    net = torch.nn.Linear(1, 1, bias=False)
+    with torch.no_grad():
+        net.weight.fill_(0.0)
+    ema = WeightAverage(net, decay=0.99)
+    with torch.no_grad():
+        net.weight.fill_(1.0)
+    ema.update(net)  # warm-up decay min(0.99, 2 / 11): the average moves most of the way at once
+    assert ema.shadow["weight"].item() == pytest.approx(1 - 2 / 11)
+    for _ in range(2000):
+        ema.update(net)
+    assert ema.shadow["weight"].item() == pytest.approx(1.0, abs=1e-6)
+    with torch.no_grad():
+        net.weight.fill_(5.0)
+    with ema.applied(net):
+        assert net.weight.item() == pytest.approx(1.0, abs=1e-6)
+    assert net.weight.item() == 5.0
+
+
+def test_ema_run_saves_the_averaged_weights(tiny_demos, tmp_path):
+    from safetensors.torch import load_file
+
+    out = tmp_path / "bc"
+    assert main(["train", "policy", "--data", str(tiny_demos), "--out", str(out), "--steps", "6", "--eval-every", "6",
+                 "--batch-size", "8", "--ema-decay", "0.9"]) == 0
+    saved, last = load_file(str(out / "model.safetensors")), load_file(str(out / "last.safetensors"))
+    name = next(k for k in saved if k.endswith("weight"))
+    assert torch.equal(saved[name], last[f"ema.{name}"])  # the best (only) checkpoint is the average
+    assert not torch.equal(saved[name], last[f"model.{name}"])  # not the raw training weights
+    from b2m.config import TrainPolicyConfig
+
+    with pytest.raises(ValueError, match=r"--ema-decay must be in \[0, 1\)"):
+        TrainPolicyConfig(ema_decay=1.0)

@@ -231,6 +231,9 @@ class TrainPolicyConfig:
     release_quantile: float = 0.02
     """Calibrate the release threshold (used while the gripper is closed) as this quantile of p(close) over held-out
     carrying frames; 0 uses the close threshold for both."""
+    ema_decay: float = 0.0
+    """Validate and save an exponential moving average of the weights with this decay (e.g. 0.999; 0: off, the
+    default, and the paper's). Training itself is unchanged."""
     eval_every: int = 250
     """Evaluate on the valid episodes (and keep the best) every this many steps."""
     precision: str = "auto"
@@ -261,6 +264,8 @@ class TrainPolicyConfig:
             raise ValueError(f"--gripper-quantile must be in [0, 1), got {self.gripper_quantile}")
         if not 0.0 <= self.release_quantile < 1.0:
             raise ValueError(f"--release-quantile must be in [0, 1), got {self.release_quantile}")
+        if not 0.0 <= self.ema_decay < 1.0:
+            raise ValueError(f"--ema-decay must be in [0, 1) (0: off; typical 0.99-0.9999), got {self.ema_decay}")
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Callable
@@ -177,17 +178,52 @@ def resolve_precision(precision: str) -> str:
     return "bf16" if " amx_bf16" in flags else "fp32"
 
 
+class WeightAverage:
+    """An exponential moving average of a model's weights (Polyak averaging), with a warm-up.
+
+    The decay at update n is ``min(decay, (1 + n) / (10 + n))``, so the first updates do not
+    drag the random initial weights along for thousands of steps. Integer buffers are copied.
+    """
+
+    def __init__(self, model: torch.nn.Module, decay: float) -> None:
+        self.decay, self.updates = decay, 0
+        self.shadow = {k: v.detach().clone() for k, v in model.state_dict().items()}
+
+    @torch.no_grad()
+    def update(self, model: torch.nn.Module) -> None:
+        self.updates += 1
+        d = min(self.decay, (1 + self.updates) / (10 + self.updates))
+        for k, v in model.state_dict().items():
+            if v.is_floating_point():
+                self.shadow[k].lerp_(v, 1.0 - d)
+            else:
+                self.shadow[k].copy_(v)
+
+    @contextmanager
+    def applied(self, model: torch.nn.Module):
+        """Inside the block the model holds the averaged weights; its own come back after."""
+        own = {k: v.detach().clone() for k, v in model.state_dict().items()}
+        model.load_state_dict(self.shadow)
+        try:
+            yield
+        finally:
+            model.load_state_dict(own)
+
+
 def fit(loop: Loop, out: Path, steps: int, lr: float, eval_every: int, resume: bool = False,
-        desc: str = "train", precision: str = "fp32") -> dict[str, Any]:
+        desc: str = "train", precision: str = "fp32", ema_decay: float = 0.0) -> dict[str, Any]:
     """Train ``loop.model`` with Adam (cosine-decayed lr) for ``steps`` steps, keeping the best on validation.
 
     ``precision`` 'bf16' computes the training losses under bfloat16 autocast (the models
     keep their heads in fp32, see ``fp32_head``); weights, Adam and validation stay fp32.
+    ``ema_decay`` > 0 validates and saves an exponential moving average of the weights
+    (:class:`WeightAverage`) instead of the weights themselves; training is unchanged.
     """
     out = Path(out)
     model = loop.model
     bf16 = resolve_precision(precision) == "bf16"
     opt = torch.optim.Adam(model.parameters(), lr=lr)
+    ema = WeightAverage(model, ema_decay) if ema_decay > 0 else None
     metrics: dict[str, Any] = {"train": [], "valid": [], "best_step": None, "best_valid": float("inf"),
                                "precision": "bf16" if bf16 else "fp32"}
     start, elapsed0 = 0, 0.0
@@ -196,6 +232,9 @@ def fit(loop: Loop, out: Path, steps: int, lr: float, eval_every: int, resume: b
         tensors = load_file(str(out / "last.safetensors"))
         model.load_state_dict({k[len("model."):]: v for k, v in tensors.items() if k.startswith("model.")})
         _restore_optimizer(opt, tensors)
+        if ema is not None:
+            ema.shadow = {k[len("ema."):]: v for k, v in tensors.items() if k.startswith("ema.")}
+            ema.updates = state["step"]
         metrics = json.loads((out / "metrics.json").read_text())
         start, elapsed0 = state["step"], state.get("elapsed_s", 0.0)
         if start >= steps:
@@ -203,7 +242,7 @@ def fit(loop: Loop, out: Path, steps: int, lr: float, eval_every: int, resume: b
     t0 = time.perf_counter()
     running: dict[str, float] = {}
 
-    def checkpoint(step: int) -> None:
+    def validate_and_keep(step: int) -> None:
         model.eval()
         with torch.no_grad():
             val, logs = loop.evaluate()
@@ -212,9 +251,17 @@ def fit(loop: Loop, out: Path, steps: int, lr: float, eval_every: int, resume: b
         if val < metrics["best_valid"]:
             metrics["best_valid"], metrics["best_step"] = val, step
             save_model(out, loop.kind, model, loop.train_cfg, loop.extra_config() if loop.extra_config else None)
+
+    def checkpoint(step: int) -> None:
+        if ema is None:
+            validate_and_keep(step)
+        else:
+            with ema.applied(model):
+                validate_and_keep(step)
         metrics["train_time_s"] = elapsed0 + time.perf_counter() - t0
+        averaged = {} if ema is None else {f"ema.{k}": v for k, v in ema.shadow.items()}
         save_tensors(out / "last.safetensors", {**{f"model.{k}": v for k, v in model.state_dict().items()},
-                                               **_flatten_optimizer(opt)})
+                                               **averaged, **_flatten_optimizer(opt)})
         write_json(out / "metrics.json", metrics)
         write_json(out / "state.json", {"step": step, "elapsed_s": metrics["train_time_s"]})
 
@@ -230,6 +277,8 @@ def fit(loop: Loop, out: Path, steps: int, lr: float, eval_every: int, resume: b
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
+            if ema is not None:
+                ema.update(model)
             for k, v in {"loss": loss.item(), **logs}.items():
                 running[k] = 0.9 * running.get(k, v) + 0.1 * v
             if step % 25 == 0 or step == steps:

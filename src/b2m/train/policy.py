@@ -61,7 +61,7 @@ def run(cfg: TrainPolicyConfig) -> dict[str, Any]:
     train_cfg = {**to_json_dict(cfg), "image_size": size, "task": task}
     loop = Loop("policy", model, train_cfg, batch, loss, evaluate)
     metrics = fit(loop, cfg.out, cfg.steps, cfg.lr, cfg.eval_every, cfg.resume, desc=f"train policy ({cfg.backbone})",
-                  precision=cfg.precision)
+                  precision=cfg.precision, ema_decay=cfg.ema_decay)
     best, _ = load_model(cfg.out, "policy")
     calib = calibrate_gripper(best, valid, vi, va, cfg.gripper_quantile, cfg.release_quantile)  # type: ignore[arg-type]
     write_calibration(cfg.out, "policy", calib)
