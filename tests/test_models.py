@@ -250,6 +250,22 @@ def test_gate_persist_acts_only_on_dips_that_last():
         GateConfig(persist=0)
 
 
+def test_gate_hysteresis_hands_back_only_well_inside():
+    calib = {"eps_log": 0.0}
+    gate = Gate(GateConfig(hysteresis=1.0), calib)
+    lr = np.array([2.0, -0.5, 0.5, 0.9, 1.2, 0.5, -0.1, float("nan"), 3.0])
+    rb = gate.over_episode(lr)
+    # below eps at step 1; recovering until log rho reaches eps + 1 (step 4); again below eps at step 6; a NaN keeps it
+    assert (rb < 0.5).tolist() == [False, True, True, True, False, False, True, True, False]
+    assert rb[2] == pytest.approx(gate(0.5, 1.0)) and rb[5] == pytest.approx(gate(0.5))  # same log rho, other state
+    plain = Gate(GateConfig(), calib)
+    assert np.allclose(plain.over_episode(lr), [plain(float(v)) for v in lr])  # hysteresis 0: no memory
+    for kwargs, msg in (({"hysteresis": -1.0}, "hysteresis must be >= 0"),
+                        ({"hysteresis": 1.0, "mode": "density"}, "needs the log gate")):
+        with pytest.raises(ValueError, match=msg):
+            GateConfig(**kwargs)
+
+
 def test_tangent_blend_never_cancels_and_matches_the_ends():
     from b2m.recovery.policy import blend_translation
 

@@ -392,6 +392,8 @@ class ScoreConfig:
     """Gate temperature; default 0.5."""
     gate_persist: int = 1
     """The gate reads the highest log rho of the last this many steps (as `b2m eval --gate-persist`); 1: this step's."""
+    gate_hysteresis: float = 0.0
+    """Nats of hysteresis of the gate, as `b2m eval --gate-hysteresis`; 0: none."""
     plot_episodes: int = 8
     """Episodes drawn in log_rho.png."""
 
@@ -400,6 +402,8 @@ class ScoreConfig:
             raise ValueError(f"--tau must be > 0, got {self.tau}")
         if self.gate_persist < 1:
             raise ValueError(f"--gate-persist must be >= 1 (steps), got {self.gate_persist}")
+        if not self.gate_hysteresis >= 0:
+            raise ValueError(f"--gate-hysteresis must be >= 0 (nats of log rho), got {self.gate_hysteresis}")
         if self.plot_episodes < 0:
             raise ValueError(f"--plot-episodes must be >= 0, got {self.plot_episodes}")
 
@@ -472,6 +476,9 @@ class EvalConfig:
     gate_persist: int = 1
     """The gate reads the highest log rho of the episode's last this many steps, so that recovery acts only on dips
     that last (b2m's variant; 3 measured best with the linear blend, see the README). 1: this step's, as the paper."""
+    gate_hysteresis: float = 0.0
+    """Nats: once log rho falls below eps, recovery keeps the arm until log rho climbs above eps + this (b2m's
+    variant, a Schmitt trigger; needs the log gate). 0: no memory, as the paper."""
     gripper_threshold: float | None = None
     """p(close) at which BC closes the gripper; default: calibrated when the policy was trained (0.5: the authors')."""
     release_threshold: float | None = None
@@ -511,6 +518,10 @@ class EvalConfig:
             raise ValueError(f"--blend must be 'linear' or 'tangent', got {self.blend!r}")
         if self.gate_persist < 1:
             raise ValueError(f"--gate-persist must be >= 1 (steps), got {self.gate_persist}")
+        if not self.gate_hysteresis >= 0:
+            raise ValueError(f"--gate-hysteresis must be >= 0 (nats of log rho), got {self.gate_hysteresis}")
+        if self.gate_hysteresis > 0 and self.gate_mode != "log":
+            raise ValueError("--gate-hysteresis is in nats of log rho: it needs --gate-mode log")
 
 
 @dataclass(frozen=True)

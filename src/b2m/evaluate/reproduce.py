@@ -91,7 +91,8 @@ PRESETS = {
 # Config fields added after results folders were made, each with the value that behaves as before it existed.
 # At that value the field stays out of the stage hash, so existing folders keep their finished stages.
 HASH_NEUTRAL: dict[tuple[str, str], Any] = {("TrainEncoderConfig", "augment_shift"): 0,
-                                             ("TrainPolicyConfig", "ema_decay"): 0.0}
+                                             ("TrainPolicyConfig", "ema_decay"): 0.0,
+                                             ("EvalConfig", "gate_hysteresis"): 0.0}
 
 
 class Pipeline:

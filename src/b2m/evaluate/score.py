@@ -22,7 +22,8 @@ from b2m.train.encoder import encode_all
 
 
 def score(cfg: ScoreConfig) -> dict[str, Any]:
-    rec = load_recovery(cfg.encoder, cfg.density, gate=GateConfig(eps=cfg.eps, tau=cfg.tau, persist=cfg.gate_persist))
+    rec = load_recovery(cfg.encoder, cfg.density, gate=GateConfig(eps=cfg.eps, tau=cfg.tau, persist=cfg.gate_persist,
+                                                                       hysteresis=cfg.gate_hysteresis))
     with open_dataset(cfg.data) as ds:
         if ds.image_shape[0] != rec.image_size:
             raise ValueError(f"{cfg.data}: {ds.image_shape[0]} px images, but {cfg.encoder} expects "
@@ -40,7 +41,8 @@ def score(cfg: ScoreConfig) -> dict[str, Any]:
                          "ood_fraction": float(len(ood) / n), "first_ood_step": int(ood[0]) if len(ood) else None,
                          "log_rho": [round(float(v), 4) for v in l], "rho_bar": [round(float(v), 4) for v in r]})
     summary = {"data": str(cfg.data), "encoder": str(cfg.encoder), "density": str(cfg.density),
-               "gate": {"eps": rec.gate.eps, "tau": rec.gate.tau, "persist": rec.gate.persist},
+               "gate": {"eps": rec.gate.eps, "tau": rec.gate.tau, "persist": rec.gate.persist,
+                        "hysteresis": rec.gate.hysteresis},
                "episodes": len(episodes), "steps": int(len(lr)),
                "ood_step_fraction": float((rb < 0.5).mean()),
                "episodes_with_ood_steps": sum(e["first_ood_step"] is not None for e in episodes)}

@@ -52,8 +52,16 @@ class GateConfig:
     """The gate reads the highest log rho of the episode's last ``persist`` steps, so that recovery acts only on a
     dip that lasts that many steps (b2m's variant; 3 measured best with the linear blend). 1: this step's alone, as
     in the paper and the authors' code."""
+    hysteresis: float = 0.0
+    """Nats (log gate only). Once log rho falls below eps, the gate reads eps + hysteresis as its offset until log
+    rho climbs back above it, so that recovery hands the arm back well inside the demonstrations instead of at
+    their edge (a Schmitt trigger; b2m's variant). 0: no memory, as in the paper and the authors' code."""
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.hysteresis) and self.hysteresis >= 0):
+            raise ValueError(f"gate hysteresis must be >= 0 nats, got {self.hysteresis!r}")
+        if self.hysteresis > 0 and self.mode != "log":
+            raise ValueError("gate hysteresis is in nats of log rho: it needs the log gate (mode 'log')")
         if not (isinstance(self.persist, int) and self.persist >= 1):
             raise ValueError(f"gate persist must be a whole number of steps >= 1, got {self.persist!r}")
         if self.mode not in ("log", "density"):
@@ -69,7 +77,7 @@ class Gate:
 
     def __init__(self, cfg: GateConfig, calibration: dict[str, float] | None = None) -> None:
         calib = calibration or {}
-        self.mode, self.blend, self.persist = cfg.mode, cfg.blend, cfg.persist
+        self.mode, self.blend, self.persist, self.hysteresis = cfg.mode, cfg.blend, cfg.persist, cfg.hysteresis
         if cfg.mode == "log":
             self.eps = cfg.eps if cfg.eps is not None else _need(calib, "eps_log")
             self.tau = cfg.tau if cfg.tau is not None else 0.5
@@ -87,12 +95,29 @@ class Gate:
     def over_episode(self, log_rho: np.ndarray) -> np.ndarray:
         """rho_bar at every step of one episode's log rho (T,), as ``Recovery.assess`` gives it step by step."""
         lr = np.asarray(log_rho, float)
-        return np.array([self(self.windowed(lr[:t + 1])) for t in range(len(lr))])
+        out, recovering = [], False
+        for t in range(len(lr)):
+            rho_bar, recovering = self.step(self.windowed(lr[:t + 1]), recovering)
+            out.append(rho_bar)
+        return np.array(out)
 
-    def __call__(self, log_rho: float) -> float:
+    def step(self, log_rho: float, recovering: bool) -> tuple[float, bool]:
+        """rho_bar at ``log_rho`` and whether the gate is now recovering, given whether it was (``hysteresis``).
+
+        Without hysteresis the state is always False and this is ``self(log_rho)``."""
+        if self.hysteresis == 0:
+            return self(log_rho), False
+        if recovering:
+            recovering = not log_rho >= self.eps + self.hysteresis  # a NaN keeps it recovering
+        else:
+            recovering = not log_rho >= self.eps
+        return self(log_rho, self.hysteresis if recovering else 0.0), recovering
+
+    def __call__(self, log_rho: float, extra_offset: float = 0.0) -> float:
         if not math.isfinite(log_rho):
             return 0.0 if log_rho < 0 or math.isnan(log_rho) else 1.0
-        x = (log_rho - self.eps) / self.tau if self.mode == "log" else (math.exp(min(log_rho, 700.0)) + self.eps) / self.tau
+        eps = self.eps + extra_offset
+        x = (log_rho - eps) / self.tau if self.mode == "log" else (math.exp(min(log_rho, 700.0)) + eps) / self.tau
         return float(1.0 / (1.0 + math.exp(-max(min(x, 700.0), -700.0))))
 
 
@@ -220,6 +245,7 @@ class Recovery:
         self._mix1 = {g: make_mixture(*p) for g, p in self._cache.items()}
         self._ever_closed = bool(ever_closed)  # for a 3-phase density: has this episode's gripper closed yet?
         self._recent: deque[float] = deque(maxlen=self.gate.persist)  # this episode's last log rho, for the gate
+        self._recovering = False  # the gate's hysteresis state
 
     def require_reset(self) -> None:
         if self._cache is None:
@@ -241,7 +267,8 @@ class Recovery:
         """z = E(s), log rho, rho_bar and pi_R at ``obs``; ``x`` is its image batch if the caller already checked
         ``obs`` and made it (``AugmentedPolicy.act``).
 
-        Call it once per step, in order, after ``reset``: the gate's window (``GateConfig.persist``) and a 3-phase
+        Call it once per step, in order, after ``reset``: the gate's window (``GateConfig.persist``), its
+        hysteresis state (``GateConfig.hysteresis``) and a 3-phase
         density's "has the gripper closed yet" both remember the episode's earlier steps."""
         self.require_reset()
         if x is None:
@@ -254,7 +281,8 @@ class Recovery:
             z = self.encoder(x)[0]
         rec, log_rho, degenerate = self.recovery(self.density, mix, z)
         self._recent.append(log_rho)
-        return {"log_rho": log_rho, "rho_bar": self.gate(self.gate.windowed(self._recent)), "z": z.numpy().copy(),
+        rho_bar, self._recovering = self.gate.step(self.gate.windowed(self._recent), self._recovering)
+        return {"log_rho": log_rho, "rho_bar": rho_bar, "z": z.numpy().copy(),
                 "recovery_action": rec, "zero_gradient": degenerate}
 
     def blend(self, obs: dict[str, Any], base_action, x: torch.Tensor | None = None) -> tuple[np.ndarray, dict[str, Any]]:
