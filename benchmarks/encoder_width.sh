@@ -12,15 +12,18 @@
 #    encoder's cells (<results>/evals for seed 0, <results>/blend from benchmarks/blend_variants.sh for 1 and 2).
 # Environment: ENCODER_STEPS (default 3000; other values go to <results>/width-cC-sSTEPS/ and
 # benchmarks/results/width-cC-sSTEPS-*), BLENDS (default "linear tangent"), AUGMENT (pixels of
-# `b2m train encoder --augment-shift`, default 0; other values add -aAUGMENT to the names):
+# `b2m train encoder --augment-shift`, default 0; other values add -aAUGMENT to the names), ENCODER_SEED
+# (`b2m train encoder --seed`, default 0; other values add -eSEED to the names; the densities keep seed 0):
 #   AUGMENT=4 BLENDS=linear bash benchmarks/encoder_width.sh results 64
+#   ENCODER_SEED=1 AUGMENT=2 BLENDS=linear bash benchmarks/encoder_width.sh results 64
 set -euo pipefail
 R=${1:-results}; C=${2:-32}; S=${ENCODER_STEPS:-3000}; BLENDS=${BLENDS:-linear tangent}; A=${AUGMENT:-0}
-NAME=width-c$C$( [ $S = 3000 ] || echo -s$S )$( [ $A = 0 ] || echo -a$A )
+ES=${ENCODER_SEED:-0}
+NAME=width-c$C$( [ $S = 3000 ] || echo -s$S )$( [ $A = 0 ] || echo -a$A )$( [ $ES = 0 ] || echo -e$ES )
 export MUJOCO_GL=egl
 B=.venv/bin/b2m; RUNS=$R/runs; OUT=$R/$NAME; ENC=$OUT/encoder; mkdir -p $OUT
 source benchmarks/common.sh
-[ -f $ENC/model.safetensors ] || $B train encoder --data $R/data/explore.hdf5 --out $ENC --channels $C --steps $S --augment-shift $A --overwrite \
+[ -f $ENC/model.safetensors ] || $B train encoder --data $R/data/explore.hdf5 --out $ENC --channels $C --steps $S --augment-shift $A --seed $ES --overwrite \
     --diagnose-data $R/data/pick-and-drop.hdf5 $R/data/push.hdf5 2>&1 | tr '\r' '\n' | grep -a "^encoder"
 .venv/bin/python -c "import json,sys; m=json.load(open(sys.argv[1])); print('encoder training', round(m['train_time_s']), 's')" $ENC/metrics.json
 for task in pick-and-drop push; do
@@ -34,7 +37,7 @@ cell() {  # seed, task, policy, condition, blend
   local f=$OUT/s$1-$2-$3-$4$( [ $5 = linear ] || echo -$5 ).json
   [ -f $f ] || $B eval --task $2 --condition $4 --policy $RUNS/$3 --encoder $ENC --density $OUT/density-$2 \
       --blend $5 --seed $1 --out $f > /dev/null
-  show $f "seed $1 $3 $4 BC+R $5, $C-channel encoder ($S steps, shift $A):"
+  show $f "seed $1 $3 $4 BC+R $5, $C-channel encoder ($S steps, shift $A, seed $ES):"
 }
 for blend in $BLENDS; do
   for s in 0 1 2; do
@@ -48,7 +51,7 @@ done
 # seeds 1 and 2 from benchmarks/blend_variants.sh, when they exist).
 pool() {  # label, c32 file stem, table cell, blend_variants stem
   local files=($OUT/s{0,1,2}-$2.json) ref=($R/evals/$3.json $R/blend/s1-$4.json $R/blend/s2-$4.json) args
-  args=(--group "$1, $C channels, $S steps, shift $A" "${files[@]}")
+  args=(--group "$1, $C channels, $S steps, shift $A, encoder seed $ES" "${files[@]}")
   [ -f ${ref[2]} ] && args+=(--group "$1, 64 channels" "${ref[@]}")
   .venv/bin/python benchmarks/pool_cells.py "${args[@]}"
 }

@@ -79,3 +79,10 @@ class _nullcontext:
 
     def __exit__(self, *exc):
         return False
+
+
+def test_version(capsys):
+    import b2m
+
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"b2m {b2m.__version__}"

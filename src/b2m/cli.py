@@ -86,7 +86,7 @@ def _register_optional() -> None:
 
 
 def _usage() -> str:
-    lines = ["usage: b2m <command> [--help]", "", "commands:"]
+    lines = ["usage: b2m <command> [--help]    (b2m --version: the installed version)", "", "commands:"]
     for words, (cls, _) in COMMANDS.items():
         doc = (cls.__doc__ or "").strip().splitlines()[0]
         lines.append(f"  {' '.join(words):<18} {doc}")
@@ -104,6 +104,11 @@ def main(argv: list[str] | None = None) -> int:
     else:
         if not argv or argv[0] in ("-h", "--help"):
             print(_usage())
+            return 0
+        if argv[0] == "--version":
+            from b2m import __version__
+
+            print(f"b2m {__version__}")
             return 0
         print(f"error: unknown command {' '.join(argv[:2])!r}\n\n{_usage()}", file=sys.stderr)
         return 2
