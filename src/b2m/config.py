@@ -163,9 +163,9 @@ class TrainEncoderConfig:
     """Weight of the anchor term mean ||E(o_0)||^2."""
     augment_shift: int = 0
     """Random-shift augmentation in pixels (the paper: none, the default): both frames of a pair get the same shift,
-    each anchor its own. 2 gave the most accurate encoder we measured (0.77 cm median latent error), with BC+R about
-    level in closed loop; with 4, BC+R rescued almost nothing after a push (docs/results.md, "A shift-augmented
-    encoder")."""
+    each anchor its own. 2 gave a more accurate encoder on two seeds (residual 20.9% and 19.3% against 22.8% and
+    24.2%), with BC+R level in closed loop on one seed and worse on the other; with 4, BC+R rescued almost nothing
+    after a push (docs/results.md, "A shift-augmented encoder")."""
     channels: int = 64
     """Channels of the encoder's first four conv layers (the paper: 64). 32 trains about 3x faster on a CPU and is as
     accurate offline, but BC+R lost about 10 nominal points with it (docs/results.md, "A narrower encoder")."""
