@@ -233,7 +233,8 @@ class TrainPolicyConfig:
     carrying frames; 0 uses the close threshold for both."""
     ema_decay: float = 0.0
     """Validate and save an exponential moving average of the weights with this decay (e.g. 0.999; 0: off, the
-    default, and the paper's). Training itself is unchanged."""
+    default, and the paper's). Training itself is unchanged. 0.999 measured 2-4 points better at nominal and 6 worse
+    with recovery after a push (docs/results.md, "BC weight averaging")."""
     eval_every: int = 250
     """Evaluate on the valid episodes (and keep the best) every this many steps."""
     precision: str = "auto"
@@ -478,7 +479,8 @@ class EvalConfig:
     that last (b2m's variant; 3 measured best with the linear blend, see the README). 1: this step's, as the paper."""
     gate_hysteresis: float = 0.0
     """Nats: once log rho falls below eps, recovery keeps the arm until log rho climbs above eps + this (b2m's
-    variant, a Schmitt trigger; needs the log gate). 0: no memory, as the paper."""
+    variant, a Schmitt trigger; needs the log gate). 0: no memory, as the paper (1.5 measured no better, 3 lost the
+    rescue: docs/results.md, "A hand-over with hysteresis")."""
     gripper_threshold: float | None = None
     """p(close) at which BC closes the gripper; default: calibrated when the policy was trained (0.5: the authors')."""
     release_threshold: float | None = None

@@ -268,8 +268,8 @@ class Recovery:
         ``obs`` and made it (``AugmentedPolicy.act``).
 
         Call it once per step, in order, after ``reset``: the gate's window (``GateConfig.persist``), its
-        hysteresis state (``GateConfig.hysteresis``) and a 3-phase
-        density's "has the gripper closed yet" both remember the episode's earlier steps."""
+        hysteresis state (``GateConfig.hysteresis``) and a 3-phase density's "has the gripper closed yet" all
+        remember the episode's earlier steps."""
         self.require_reset()
         if x is None:
             _check_obs(obs)
