@@ -27,7 +27,7 @@ for s in $SEEDS; do
         --density $E/runs/density-pick-and-drop --blend linear --seed $s --out $E/blend/s$s-$c-linear.json > /dev/null
     for kind in bc linear; do
       show $E/blend/s$s-$c-$kind.json "seed $s $c $kind, EMA $EMA:"
-      [ -f $R/blend/s$s-$c-$kind.json ] && show $R/blend/s$s-$c-$kind.json "seed $s $c $kind, default:"
+      if [ -f $R/blend/s$s-$c-$kind.json ]; then show $R/blend/s$s-$c-$kind.json "seed $s $c $kind, default:"; fi
     done
   done
 done
