@@ -119,6 +119,38 @@ def test_step_hook_sees_every_step_and_the_push():
     assert np.allclose(push[:, 3], 0.0) and np.allclose(np.linalg.norm(push[:, :2], axis=1).sum(), p.magnitude, atol=1e-5)
 
 
+def test_push_after_the_grasp_keeps_the_object_in_hand():
+    from b2m.evaluate.rollout import run_episode
+
+    p = PerturbationConfig(trigger="grasp", gripper="hold", start_step=5)
+    cfg = EvalConfig(task="pick-and-drop", expert=True, condition="perturbed", episodes=1, workers=1, perturbation=p)
+    seen = []
+    rec = run_episode(cfg, 0, env=make_env("pick-and-drop"),
+                      on_step=lambda t, info, a, pinfo, forced: seen.append((t, forced, a.copy(), info["grasped"])))
+    first_held = next(t for t, _, _, held in seen if held)
+    start = first_held + p.start_step
+    assert rec["push_start"] == start
+    assert [f for _, f, _, _ in seen] == [start <= t < start + p.push_steps + p.pause_steps for t in range(len(seen))]
+    forced = [(a, held) for _, f, a, held in seen if f]
+    assert all(a[3] == 1.0 and held for a, held in forced)  # the gripper stays closed and the cylinder in hand
+    d = np.array(rec["push_displacement"])
+    assert np.allclose(d[:2], p.magnitude * np.array([math.cos(rec["theta"]), math.sin(rec["theta"])]), atol=0.01)
+    from b2m.evaluate.rollout import summarize
+
+    assert summarize(cfg, [rec, {**rec, "push_start": None}])["pushed_episodes"] == 1
+
+
+def test_perturbation_and_rollout_options_are_checked():
+    from b2m.config import CollectRolloutsConfig
+
+    with pytest.raises(ValueError, match="trigger must be 'step' or 'grasp'"):
+        PerturbationConfig(trigger="contact")
+    with pytest.raises(ValueError, match="gripper must be 'open' or 'hold'"):
+        PerturbationConfig(gripper="closed")
+    with pytest.raises(ValueError, match="the push must open the episode"):
+        CollectRolloutsConfig(policy="runs/bc", condition="perturbed", perturbation=PerturbationConfig(trigger="grasp"))
+
+
 def test_worker_count_does_not_change_results(trained, tmp_path):
     enc, bc, den = trained
     outs = []

@@ -70,3 +70,14 @@ def test_a_field_added_at_its_neutral_value_keeps_the_stage_hash(tmp_path):
     assert "augment_shift" not in pl.portable(C.TrainEncoderConfig())  # as the hash was before the field existed
     assert pl.portable(C.TrainEncoderConfig(augment_shift=2))["augment_shift"] == 2
     assert pl.portable(C.TrainPolicyConfig(augment_shift=0))["augment_shift"] == 0  # only the listed config's field
+
+
+def test_a_nested_field_at_its_neutral_value_keeps_the_stage_hash(tmp_path):
+    from b2m import config as C
+    from b2m.evaluate.reproduce import Pipeline
+
+    pl = Pipeline(C.ReproduceConfig(out=tmp_path / "r", preset="smoke"))
+    p = pl.portable(C.EvalConfig(expert=True, condition="perturbed"))["perturbation"]
+    assert "trigger" not in p and "gripper" not in p and p["push_steps"] == 35
+    moved = C.EvalConfig(expert=True, condition="perturbed", perturbation=C.PerturbationConfig(trigger="grasp", gripper="hold"))
+    assert {"trigger": "grasp", "gripper": "hold"}.items() <= pl.portable(moved)["perturbation"].items()

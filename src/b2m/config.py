@@ -425,10 +425,21 @@ class PerturbationConfig:
     """Upper end (exclusive) of the angle (the authors: pi/2)."""
     pause_steps: int = 9
     """Steps of zero action after the push (the authors: 9)."""
+    trigger: str = "step"
+    """'step': the push begins at --perturbation.start-step (the authors'); 'grasp' (b2m's): it begins
+    --perturbation.start-step steps after the object is first held, so that recovery is tested with the object
+    in hand. An episode that never grasps is never pushed (the summary counts the pushed ones)."""
+    gripper: str = "open"
+    """'open': the gripper is open during the push and the pause (the authors'); 'hold' (b2m's): it keeps the state
+    it had when the push began, so that a held object stays in hand."""
 
     def __post_init__(self) -> None:
         if self.start_step < 0 or self.push_steps < 1 or self.pause_steps < 0:
             raise ValueError("perturbation needs start_step >= 0, push_steps >= 1 and pause_steps >= 0")
+        if self.trigger not in ("step", "grasp"):
+            raise ValueError(f"--perturbation.trigger must be 'step' or 'grasp', got {self.trigger!r}")
+        if self.gripper not in ("open", "hold"):
+            raise ValueError(f"--perturbation.gripper must be 'open' or 'hold', got {self.gripper!r}")
         if not self.magnitude > 0:
             raise ValueError(f"perturbation magnitude must be > 0 metres, got {self.magnitude}")
         if not self.theta_low < self.theta_high:
@@ -569,6 +580,11 @@ class CollectRolloutsConfig:
         _check_fraction("--valid-fraction", self.valid_fraction)
         if self.max_kept is not None and self.max_kept < 1:
             raise ValueError(f"--max-kept must be >= 1 (or left out to keep every rollout), got {self.max_kept}")
+        p = self.perturbation
+        if self.condition == "perturbed" and (p.trigger != "step" or p.start_step != 0):
+            # the kept steps (the policy's own) must be one unbroken run from the takeover to the end
+            raise ValueError("collect rollouts keeps the steps after the push, so the push must open the episode: "
+                             "--perturbation.trigger step and --perturbation.start-step 0")
         self.eval_config()  # the policy, condition and blend checks of `b2m eval`
 
     def eval_config(self) -> EvalConfig:

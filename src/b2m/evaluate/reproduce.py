@@ -90,9 +90,12 @@ PRESETS = {
 
 # Config fields added after results folders were made, each with the value that behaves as before it existed.
 # At that value the field stays out of the stage hash, so existing folders keep their finished stages.
+# A dotted name is a field of a nested config (EvalConfig.perturbation).
 HASH_NEUTRAL: dict[tuple[str, str], Any] = {("TrainEncoderConfig", "augment_shift"): 0,
                                              ("TrainPolicyConfig", "ema_decay"): 0.0,
-                                             ("EvalConfig", "gate_hysteresis"): 0.0}
+                                             ("EvalConfig", "gate_hysteresis"): 0.0,
+                                             ("EvalConfig", "perturbation.trigger"): "step",
+                                             ("EvalConfig", "perturbation.gripper"): "open"}
 
 
 class Pipeline:
@@ -151,8 +154,12 @@ class Pipeline:
         d = C.to_json_dict(cfg, path=rel)
         d.pop("workers", None)
         for (kind, name), neutral in HASH_NEUTRAL.items():
-            if type(cfg).__name__ == kind and d.get(name) == neutral:
-                d.pop(name)
+            *parents, leaf = name.split(".")
+            sub = d
+            for k in parents:
+                sub = sub.get(k) if isinstance(sub, dict) else None
+            if type(cfg).__name__ == kind and isinstance(sub, dict) and sub.get(leaf, object()) == neutral:
+                sub.pop(leaf)
         return d
 
     # ------------------------------------------------------------------ stages

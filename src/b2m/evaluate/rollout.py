@@ -44,16 +44,24 @@ def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
     return (0.0 if k == 0 else max(0.0, centre - half), 1.0 if k == n else min(1.0, centre + half))
 
 
-def perturbation_action(p: PerturbationConfig, theta: float, t: int) -> np.ndarray | None:
-    """The action that replaces the policy's at step t, or None when the policy is in control."""
-    if t < p.start_step:
+def perturbation_action(p: PerturbationConfig, theta: float, t: int, start: int | None = None,
+                        gripper: float = 0.0) -> np.ndarray | None:
+    """The action that replaces the policy's at step t, or None when the policy is in control.
+
+    ``start``: the step at which the push begins (default ``p.start_step``; with ``trigger='grasp'`` the
+    rollout finds it). ``gripper``: the gripper command during the push and the pause when ``p.gripper`` is
+    'hold' (the state at the push's start); 'open' commands 0, as the authors.
+    """
+    start = p.start_step if start is None else start
+    if t < start:
         return None
-    k = t - p.start_step
+    k = t - start
+    g = gripper if p.gripper == "hold" else 0.0
     if k < p.push_steps:
         step = p.magnitude / p.push_steps
-        return np.array([step * math.cos(theta), step * math.sin(theta), 0.0, 0.0], np.float32)
+        return np.array([step * math.cos(theta), step * math.sin(theta), 0.0, g], np.float32)
     if k < p.push_steps + p.pause_steps:
-        return np.zeros(4, np.float32)
+        return np.array([0.0, 0.0, 0.0, g], np.float32)
     return None
 
 
@@ -93,10 +101,16 @@ def run_episode(cfg: EvalConfig, i: int, agent=None, env=None, manifold: np.ndar
     frames, trace = [], {"rho_bar": [], "dist": [], "perturbed": [], "gripper": []}
     rho_bars, grasp = [], False
     t, done, push_disp = 0, False, None
-    start_ee = info["ee_pos"].copy()
+    # the push's first step: known from the start, or (trigger 'grasp') found once the object is first held
+    start = p.start_step if theta is not None and p.trigger == "step" else None
+    start_ee, held = info["ee_pos"].copy(), 0.0
     steps: dict[str, list] = {k: [] for k in STEP_KEYS}
     while not done:
-        forced = perturbation_action(p, theta, t) if theta is not None else None
+        if theta is not None and start is None and info.get("grasped"):
+            start = t + p.start_step
+        if start is not None and t == start:  # where (and with which gripper state) the push begins
+            start_ee, held = info["ee_pos"].copy(), float(np.asarray(obs["gripper"]).reshape(-1)[0])
+        forced = perturbation_action(p, theta, t, start, held) if start is not None else None
         rho_bar, pinfo = None, {}
         if expert is not None:
             a = expert.act(info)  # the demonstrator also watches during the push, then resumes
@@ -125,7 +139,7 @@ def run_episode(cfg: EvalConfig, i: int, agent=None, env=None, manifold: np.ndar
         if keep:
             steps["rewards"].append(reward)
             steps["dones"].append(term or trunc)
-        if theta is not None and t == p.start_step + p.push_steps - 1:
+        if start is not None and t == start + p.push_steps - 1:
             push_disp = (info["ee_pos"] - start_ee).tolist()
         t += 1
         done = term or trunc
@@ -136,6 +150,8 @@ def run_episode(cfg: EvalConfig, i: int, agent=None, env=None, manifold: np.ndar
     if theta is not None:
         rec["theta"] = theta
         rec["push_displacement"] = push_disp
+        if p.trigger != "step":
+            rec["push_start"] = start  # None: never grasped, so never pushed
     if rho_bars:
         rec["rho_bar_mean"] = float(np.mean(rho_bars))
         rec["rho_bar_min"] = float(np.min(rho_bars))
@@ -299,6 +315,8 @@ def summarize(cfg: EvalConfig, records: list[dict[str, Any]], solved: set[int] |
         "episodes": len(records), "rates": rates(records),
         "mean_length": float(np.mean([r["length"] for r in records])),
     }
+    if any("push_start" in r for r in records):  # a triggered push: some episodes may never have been pushed
+        summary["pushed_episodes"] = sum(r.get("push_start") is not None for r in records)
     rb = [r["rho_bar_mean"] for r in records if "rho_bar_mean" in r]
     if rb:
         mins = [r["rho_bar_min"] for r in records if "rho_bar_min" in r]
