@@ -4,11 +4,13 @@
     python benchmarks/failure_modes.py --results results --condition perturbed --seed 1 --bc-only
     python benchmarks/failure_modes.py --results results --condition perturbed --seed 0 --magnitude 0.15
     python benchmarks/failure_modes.py --results results --seed 1 --density density-pick-and-drop-phases3
+    python benchmarks/failure_modes.py --results results --seed 0 --bc-only --carry --magnitude 0.20
 
 Same episodes, seeds and protocol as `b2m eval` (``--seed 1`` is disjoint from the tables' seed 0).
 Outcomes, first match wins:
 - drop: the task is done;
 - grasped, no drop: it held the object but ran out of time (or dropped it outside the bin);
+  ``end`` says which: still held, let go on the table, or let go above it (on the bin's rim);
 - closed near / far from the object: the first close came where the env cannot grasp, within
   5 cm of the object (a placement error) or farther (a spurious close; rho_bar at that
   moment is kept, below 0.5 meaning the state looked off the demonstrations);
@@ -16,7 +18,8 @@ Outcomes, first match wins:
 - never closed, moving: the rest (still on its way when time ran out).
 For stalled episodes it also reports rho_bar and the cosine between BC's and the recovery's
 xyz actions over those last 20 steps: a cosine near -1 means the two cancel in the blend.
-Writes ``benchmarks/results/failures-<policy>-<condition>-seed<seed>.json``.
+``--carry``: the push with the object in hand of `benchmarks/carry_push.sh` (begun 5 steps after
+the first grasp, gripper held closed). Writes ``benchmarks/results/failures-<policy>-<condition>-seed<seed>.json``.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from b2m.models.checkpoint import write_json
 
 LAST = 20  # steps at the end of an episode in which a stall is measured
 FAR = 0.05  # m: a close (or a stall) this far from the object is not a near miss
+ON_TABLE_Z = 0.04  # m: a released cylinder's centre above this rests on something (the bin's rim), not the table
 
 
 def _episode(i: int) -> dict:
@@ -41,7 +45,8 @@ def _episode(i: int) -> dict:
     def on_step(t, info, a, pinfo, forced):
         steps.append({"t": t, "ee": info["ee_pos"].copy(), "rel": info["ee_pos"] - info["object_pos"],
                       "close": float(a[3]) >= 0.5 and not forced, "rho_bar": pinfo.get("rho_bar"),
-                      "bc": pinfo.get("bc_action"), "rec": pinfo.get("recovery_action")})
+                      "bc": pinfo.get("bc_action"), "rec": pinfo.get("recovery_action"),
+                      "held": bool(info["grasped"]), "object_z": float(info["object_pos"][2])})
 
     W = rollout._W
     rec = rollout.run_episode(W["cfg"], i, W["agent"], W["env"], on_step=on_step)
@@ -56,6 +61,10 @@ def classify(rec: dict, steps: list[dict]) -> dict:
         out["outcome"] = "drop"
     elif rec["grasp_success"]:
         out["outcome"] = "grasped, no drop"
+        last = steps[-1]  # the state before the last action
+        out["end"] = ("held" if last["held"] else
+                      "let go above the table (on the bin's rim)" if last["object_z"] > ON_TABLE_Z else
+                      "let go on the table")
     elif closes and not object_in_hand(-closes[0]["rel"]):
         d = float(np.linalg.norm(closes[0]["rel"]))
         out["outcome"] = "closed near the object, off it" if d < FAR else "closed far from the object"
@@ -82,6 +91,12 @@ def summarize(eps: list[dict]) -> dict:
         counts[e["outcome"]] = counts.get(e["outcome"], 0) + 1
     stalled = [e for e in eps if e["outcome"] == "never closed, stalled" and "rho_bar_last_mean" in e]
     s = {"episodes": len(eps), "outcomes": dict(sorted(counts.items(), key=lambda kv: -kv[1]))}
+    ends: dict[str, int] = {}
+    for e in eps:
+        if "end" in e:
+            ends[e["end"]] = ends.get(e["end"], 0) + 1
+    if ends:
+        s["grasped_no_drop_end"] = ends
     near = [e["close_distance_cm"] for e in eps if e["outcome"] == "closed near the object, off it"]
     far = [e for e in eps if e["outcome"] == "closed far from the object"]
     if near:
@@ -115,17 +130,21 @@ def main() -> None:
                    help="push magnitude in m (default: the protocol's); the output name gets -m<cm>cm")
     p.add_argument("--blend", default="linear", choices=("linear", "tangent"),
                    help="BC+R's blend (default: the paper's linear one, which the README's numbers here use)")
+    p.add_argument("--carry", action="store_true",
+                   help="push mid-carry: 5 steps after the first grasp, with the gripper held closed")
     a = p.parse_args()
     runs = a.results / "runs"
     extra = {} if a.bc_only else {"encoder": runs / "encoder", "density": runs / a.density, "blend": a.blend}
     cfg = EvalConfig(task="pick-and-drop", policy=runs / a.policy, condition=a.condition, episodes=a.episodes,
                      seed=a.seed, workers=a.workers, **extra,
-                     **({} if a.magnitude is None else {"perturbation": PerturbationConfig(magnitude=a.magnitude)}))
+                     perturbation=PerturbationConfig(
+                         **({} if a.magnitude is None else {"magnitude": a.magnitude}),
+                         **(dict(trigger="grasp", gripper="hold", start_step=5) if a.carry else {})))
     eps = rollout.map_episodes(cfg, _episode, desc=f"failure modes {a.policy} {a.condition}")
     method = "bc" if a.bc_only else "bcr"
     result = {"policy": a.policy, "method": method, "condition": a.condition, "seed": a.seed,
-              "magnitude_m": cfg.perturbation.magnitude, "summary": summarize(eps), "episodes": eps}
-    tag = "" if a.magnitude is None else f"-m{round(a.magnitude * 100)}cm"
+              "magnitude_m": cfg.perturbation.magnitude, "carry": a.carry, "summary": summarize(eps), "episodes": eps}
+    tag = ("-carry" if a.carry else "") + ("" if a.magnitude is None else f"-m{round(a.magnitude * 100)}cm")
     tag += "" if a.bc_only or a.density == "density-pick-and-drop" else f"-{a.density}"
     out = Path(f"benchmarks/results/failures-{a.policy}-{method}-{a.condition}-seed{a.seed}{tag}.json")
     write_json(out, result)

@@ -279,3 +279,11 @@ def test_collect_rollouts_appends_to_the_demonstrations(trained, tiny_demos, tin
     bad = [*args[:-2], "--out", str(tmp_path / "bad.hdf5")]
     bad[bad.index(str(tiny_demos))] = str(tiny_push)
     assert main(bad) == 2 and not (tmp_path / "bad.hdf5").exists()
+
+
+def test_forced_spans_mark_each_push():
+    from b2m.viz.plots import forced_spans
+
+    assert forced_spans([True, True, False, False]) == [(0, 2)]  # the authors' push opens the episode
+    assert forced_spans([False, True, True, False, True]) == [(1, 3), (4, 5)]
+    assert forced_spans([False, False]) == []

@@ -340,11 +340,9 @@ class Pipeline:
             with open_dataset(self.out / "data" / f"{task}.hdf5") as ds:
                 eps = run_episodes(ec, manifold_points(ds))
         if method == "BC":  # BC has no gate; score its frames with the same encoder and density
-            for ep in eps:  # frame by frame, with the gripper state BC had at each
-                grip = [np.array([g], np.float32) for g in ep["trace"]["gripper"]]
-                rec.reset({"image": ep["frames"][0], "gripper": grip[0]})
-                ep["trace"]["rho_bar"] = [rec.assess({"image": f, "gripper": g})["rho_bar"]
-                                          for f, g in zip(ep["frames"], grip)]
+            from b2m.evaluate.rollout import score_recorded
+
+            score_recorded(rec, eps)
         return eps
 
     def report(self, results, figs, wall: float) -> None:

@@ -164,6 +164,19 @@ def run_episode(cfg: EvalConfig, i: int, agent=None, env=None, manifold: np.ndar
     return rec
 
 
+def score_recorded(recovery, episodes: list[dict[str, Any]]) -> None:
+    """Fill the ``rho_bar`` trace of recorded episodes of a policy without a gate (BC), in place.
+
+    Each frame is scored by ``recovery`` (a :class:`b2m.recovery.Recovery`) with the gripper
+    state the policy had at it, so that BC's trace can be drawn beside BC+R's.
+    """
+    for ep in episodes:
+        grip = [np.array([g], np.float32) for g in ep["trace"]["gripper"]]
+        recovery.reset({"image": ep["frames"][0], "gripper": grip[0]})
+        ep["trace"]["rho_bar"] = [recovery.assess({"image": f, "gripper": g})["rho_bar"]
+                                  for f, g in zip(ep["frames"], grip)]
+
+
 # --------------------------------------------------------------- worker processes
 def check_task(cfg: EvalConfig) -> None:
     """Refuse a policy or density run trained on another task's demonstrations than ``cfg.task``."""

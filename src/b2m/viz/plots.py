@@ -59,6 +59,13 @@ def density_slice(recovery, first_obs: dict[str, Any], heights: dict[int, float]
     return _save(fig, path)
 
 
+def forced_spans(perturbed) -> list[tuple[int, int]]:
+    """[(first, end)) of each run of True in a per-step ``perturbed`` trace."""
+    pert = np.r_[False, np.asarray(perturbed, bool), False].astype(int)
+    edges = np.flatnonzero(np.diff(pert))  # rising edges at a run's first step, falling ones one past its last
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
+
+
 def traces(bc_eps: list[dict], bcr_eps: list[dict], path: Path) -> Path:
     """rho_bar and distance to the demonstration manifold over time, BC against BC+recovery."""
     fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
@@ -68,11 +75,11 @@ def traces(bc_eps: list[dict], bcr_eps: list[dict], path: Path) -> Path:
             lab = name if j == 0 else None
             axes[0].plot(tr["rho_bar"], color=color, alpha=0.7, label=lab)
             axes[1].plot(np.array(tr["dist"]) * 100, color=color, alpha=0.7, label=lab)
-    if bcr_eps:
-        pert = np.array(bcr_eps[0]["trace"]["perturbed"])
-        for ax in axes:
-            if pert.any():
-                ax.axvspan(0, np.flatnonzero(pert).max() + 1, color="0.9", label="perturbation" if ax is axes[0] else None)
+    # the push may begin mid-episode (trigger 'grasp'), at another step in each episode
+    spans = {span for ep in bcr_eps for span in forced_spans(ep["trace"]["perturbed"])}
+    for ax in axes:
+        for k, (a, b) in enumerate(sorted(spans)):
+            ax.axvspan(a, b, color="0.9", label="perturbation" if ax is axes[0] and k == 0 else None)
     axes[0].set_ylabel("rho_bar")
     axes[1].set_ylabel("distance to demos (cm)")
     axes[1].set_xlabel("step")
