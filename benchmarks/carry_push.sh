@@ -10,30 +10,34 @@
 # <results>/carry-push/; prints one line per cell, then the cells pooled over the seeds.
 # MAGNITUDE=M pushes M metres instead of the authors' 0.10 (names end in -mM):
 #   MAGNITUDE=0.20 bash benchmarks/carry_push.sh results 0 1 2
+# POLICY and DENSITY name other runs under <results>/runs (names end in -POLICY / -DENSITY); METHODS picks the
+# rows (default "expert bc bcr-linear bcr-tangent bcr-persist3"):
+#   MAGNITUDE=0.20 POLICY=bc-pick-and-drop-shift1 METHODS="bc bcr-linear" bash benchmarks/carry_push.sh results
+#   MAGNITUDE=0.20 DENSITY=density-pick-and-drop-seed1 METHODS=bcr-linear bash benchmarks/carry_push.sh results-ensemble
 set -euo pipefail
 R=${1:-results}; shift || true
 SEEDS=${*:-0 1 2}
 MAGNITUDE=${MAGNITUDE:-0.10}; TAG=; [ "$MAGNITUDE" = 0.10 ] || TAG=-m$MAGNITUDE
+POLICY=${POLICY:-bc-pick-and-drop}; [ "$POLICY" = bc-pick-and-drop ] || TAG=$TAG-$POLICY
+DENSITY=${DENSITY:-density-pick-and-drop}; [ "$DENSITY" = density-pick-and-drop ] || TAG=$TAG-$DENSITY
+METHODS=${METHODS:-expert bc bcr-linear bcr-tangent bcr-persist3}
 export MUJOCO_GL=egl
 B=.venv/bin/b2m; RUNS=$R/runs; OUT=$R/carry-push; mkdir -p $OUT
 source benchmarks/common.sh
 PUSH=(--condition perturbed --perturbation.trigger grasp --perturbation.gripper hold --perturbation.start-step 5
       --perturbation.magnitude $MAGNITUDE)
-REC=(--encoder $RUNS/encoder --density $RUNS/density-pick-and-drop)
+REC=(--policy $RUNS/$POLICY --encoder $RUNS/encoder --density $RUNS/$DENSITY)
+declare -A FLAGS=([expert]="--expert" [bc]="--policy $RUNS/$POLICY" [bcr-linear]="${REC[*]}"
+                  [bcr-tangent]="${REC[*]} --blend tangent" [bcr-persist3]="${REC[*]} --gate-persist 3")
 for s in $SEEDS; do
-  run() {  # label, flags...
-    local label=$1; shift
-    $B eval --task pick-and-drop "${PUSH[@]}" --seed $s --out $OUT/s$s-$label$TAG.json "$@" > /dev/null
-    SHOW_LENGTH=1 show $OUT/s$s-$label$TAG.json "seed $s $label$TAG:"
-  }
-  run expert --expert
-  run bc --policy $RUNS/bc-pick-and-drop
-  run bcr-linear --policy $RUNS/bc-pick-and-drop "${REC[@]}"
-  run bcr-tangent --policy $RUNS/bc-pick-and-drop "${REC[@]}" --blend tangent
-  run bcr-persist3 --policy $RUNS/bc-pick-and-drop "${REC[@]}" --gate-persist 3
+  for label in $METHODS; do
+    f=$OUT/s$s-$label$TAG.json
+    $B eval --task pick-and-drop "${PUSH[@]}" --seed $s --out $f ${FLAGS[$label]} > /dev/null
+    SHOW_LENGTH=1 show $f "seed $s $label$TAG:"
+  done
 done
 args=()
-for label in expert bc bcr-linear bcr-tangent bcr-persist3; do
+for label in $METHODS; do
   args+=(--group "$label$TAG" $(for s in $SEEDS; do echo $OUT/s$s-$label$TAG.json; done))
 done
 .venv/bin/python benchmarks/pool_cells.py "${args[@]}"
