@@ -8,7 +8,8 @@ steps after the first grasp with the gripper held closed (`--perturbation.trigge
 --perturbation.gripper hold --perturbation.start-step 5`). BC+R uses the paper's linear
 blend. Writes ``benchmarks/results/carry-push/episode-<i>-bc-vs-bcr.gif`` (the bar under each
 frame is rho_bar; BC's frames are scored with the same encoder and density, though BC has no
-gate) and ``traces.png`` (rho_bar and the distance to the demonstrations over time).
+gate) and ``traces.png`` (rho_bar and the distance to the demonstrations over time). The
+repository keeps ``traces.png`` there and episode 1's GIF as ``docs/carry-push-bc-vs-bcr.gif``.
 """
 
 from __future__ import annotations
