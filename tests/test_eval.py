@@ -287,3 +287,11 @@ def test_forced_spans_mark_each_push():
     assert forced_spans([True, True, False, False]) == [(0, 2)]  # the authors' push opens the episode
     assert forced_spans([False, True, True, False, True]) == [(1, 3), (4, 5)]
     assert forced_spans([False, False]) == []
+
+
+def test_a_grasp_triggered_push_that_never_happens_is_reported(tmp_path, capsys):
+    out = tmp_path / "push.json"
+    assert main(["eval", "--task", "push", "--expert", "--condition", "perturbed", "--perturbation.trigger", "grasp",
+                 "--episodes", "2", "--workers", "1", "--out", str(out)]) == 0
+    assert json.loads(out.read_text())["pushed_episodes"] == 0
+    assert "none was pushed" in capsys.readouterr().err

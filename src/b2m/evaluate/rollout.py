@@ -11,6 +11,7 @@ import json
 import math
 import multiprocessing as mp
 import os
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from itertools import repeat
@@ -359,6 +360,9 @@ def evaluate(cfg: EvalConfig, manifold: np.ndarray | None = None,
     summary = summarize(cfg, records, solved)
     summary["wall_s"] = wall
     summary["env_steps_per_s"] = sum(r["length"] for r in records) / wall
+    if summary.get("pushed_episodes") == 0:  # e.g. push, whose gripper is closed on nothing: the weld never forms
+        print(f"warning: --perturbation.trigger {cfg.perturbation.trigger}: none of the {len(records)} episodes "
+              "grasped the object, so none was pushed and this 'perturbed' cell is a nominal one", file=sys.stderr)
     summary["solved_seeds_list"] = [r["seed"] for r in records if r["success"]]
     summary["config"] = to_json_dict(cfg)
     out = Path(cfg.out)
