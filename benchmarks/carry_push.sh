@@ -14,6 +14,7 @@
 # rows (default "expert bc bcr-linear bcr-tangent bcr-persist3"):
 #   MAGNITUDE=0.20 POLICY=bc-pick-and-drop-shift1 METHODS="bc bcr-linear" bash benchmarks/carry_push.sh results
 #   MAGNITUDE=0.20 DENSITY=density-pick-and-drop-seed1 METHODS=bcr-linear bash benchmarks/carry_push.sh results-ensemble
+# QUADRANT=2 pushes in theta ~ U[pi/2, pi) instead, away from the bin along x (names end in -q2).
 set -euo pipefail
 R=${1:-results}; shift || true
 SEEDS=${*:-0 1 2}
@@ -21,11 +22,14 @@ MAGNITUDE=${MAGNITUDE:-0.10}; TAG=; [ "$MAGNITUDE" = 0.10 ] || TAG=-m$MAGNITUDE
 POLICY=${POLICY:-bc-pick-and-drop}; [ "$POLICY" = bc-pick-and-drop ] || TAG=$TAG-$POLICY
 DENSITY=${DENSITY:-density-pick-and-drop}; [ "$DENSITY" = density-pick-and-drop ] || TAG=$TAG-$DENSITY
 METHODS=${METHODS:-expert bc bcr-linear bcr-tangent bcr-persist3}
+QUADRANT=${QUADRANT:-1}; THETA=()
+[ "$QUADRANT" = 1 ] || { TAG=$TAG-q$QUADRANT; THETA=(--perturbation.theta-low 1.5707963267948966 --perturbation.theta-high 3.141592653589793); }
+[ "$QUADRANT" = 1 ] || [ "$QUADRANT" = 2 ] || { echo "QUADRANT must be 1 or 2, got $QUADRANT" >&2; exit 2; }
 export MUJOCO_GL=egl
 B=.venv/bin/b2m; RUNS=$R/runs; OUT=$R/carry-push; mkdir -p $OUT
 source benchmarks/common.sh
 PUSH=(--condition perturbed --perturbation.trigger grasp --perturbation.gripper hold --perturbation.start-step 5
-      --perturbation.magnitude $MAGNITUDE)
+      --perturbation.magnitude $MAGNITUDE "${THETA[@]}")
 REC=(--policy $RUNS/$POLICY --encoder $RUNS/encoder --density $RUNS/$DENSITY)
 declare -A FLAGS=([expert]="--expert" [bc]="--policy $RUNS/$POLICY" [bcr-linear]="${REC[*]}"
                   [bcr-tangent]="${REC[*]} --blend tangent" [bcr-persist3]="${REC[*]} --gate-persist 3")

@@ -1,6 +1,7 @@
 """Look at the push with the object in hand: BC against BC+R side by side, and their traces.
 
     python benchmarks/carry_push_media.py --results results --magnitude 0.20 --episodes 2
+    python benchmarks/carry_push_media.py --results results --quadrant 2    # pushes away from the bin
 
 Re-runs the first ``--episodes`` episodes (not chosen ones) of `benchmarks/carry_push.sh`'s
 cells on evaluation seed 0: the authors' push of ``--magnitude`` metres over 35 steps, begun 5
@@ -15,6 +16,7 @@ repository keeps ``traces.png`` there and episode 1's GIF as ``docs/carry-push-b
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 import b2m
@@ -31,10 +33,15 @@ def main() -> None:
     p.add_argument("--magnitude", type=float, default=0.20, help="push in metres (the authors': 0.10)")
     p.add_argument("--episodes", type=int, default=2)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out-dir", type=Path, default=Path("benchmarks/results/carry-push"))
+    p.add_argument("--quadrant", type=int, default=1, choices=(1, 2),
+                   help="1: theta ~ U[0, pi/2) (the authors'); 2: U[pi/2, pi), away from the bin along x")
+    p.add_argument("--out-dir", type=Path, default=None,
+                   help="default: benchmarks/results/carry-push (quadrant 2: carry-push-q2)")
     a = p.parse_args()
+    a.out_dir = a.out_dir or Path("benchmarks/results/carry-push" + ("" if a.quadrant == 1 else "-q2"))
     runs = a.results / "runs"
-    push = PerturbationConfig(magnitude=a.magnitude, trigger="grasp", gripper="hold", start_step=5)
+    theta = {} if a.quadrant == 1 else dict(theta_low=math.pi / 2, theta_high=math.pi)
+    push = PerturbationConfig(magnitude=a.magnitude, trigger="grasp", gripper="hold", start_step=5, **theta)
     base = dict(task="pick-and-drop", policy=runs / "bc-pick-and-drop", condition="perturbed", episodes=a.episodes,
                 seed=a.seed, workers=1, perturbation=push, record=a.episodes)
     with open_dataset(a.results / "data" / "pick-and-drop.hdf5") as ds:

@@ -25,6 +25,7 @@ the first grasp, gripper held closed). Writes ``benchmarks/results/failures-<pol
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 import numpy as np
@@ -65,6 +66,8 @@ def classify(rec: dict, steps: list[dict]) -> dict:
         out["end"] = ("held" if last["held"] else
                       "let go above the table (on the bin's rim)" if last["object_z"] > ON_TABLE_Z else
                       "let go on the table")
+        if last["held"]:
+            out.update(_tail(steps))
     elif closes and not object_in_hand(-closes[0]["rel"]):
         d = float(np.linalg.norm(closes[0]["rel"]))
         out["outcome"] = "closed near the object, off it" if d < FAR else "closed far from the object"
@@ -72,16 +75,23 @@ def classify(rec: dict, steps: list[dict]) -> dict:
     elif closes:
         out["outcome"] = "closed on the object, no lift"
     else:
-        tail = steps[-LAST:]
-        moved = float(np.linalg.norm(tail[-1]["ee"] - tail[0]["ee"]))
-        far = float(np.linalg.norm(tail[-1]["rel"]))
-        out["outcome"] = "never closed, stalled" if moved < 0.02 and far > FAR else "never closed, moving"
-        out["last_moved_cm"], out["final_object_distance_cm"] = moved * 100, far * 100
-        if tail[0]["rec"] is not None:
-            out["rho_bar_last_mean"] = float(np.mean([s["rho_bar"] for s in tail]))
-            cos = [np.dot(s["bc"][:3], s["rec"]) / (np.linalg.norm(s["bc"][:3]) * np.linalg.norm(s["rec"]) + 1e-12)
-                   for s in tail]
-            out["bc_recovery_cosine_last_mean"] = float(np.mean(cos))
+        far = float(np.linalg.norm(steps[-LAST:][-1]["rel"]))
+        out.update(_tail(steps))
+        stalled = out["last_moved_cm"] < 2 and far > FAR
+        out["outcome"] = "never closed, stalled" if stalled else "never closed, moving"
+        out["final_object_distance_cm"] = far * 100
+    return out
+
+
+def _tail(steps: list[dict]) -> dict:
+    """How far the tip moved over the last LAST steps, and (BC+R) the mean rho_bar and BC-recovery cosine there."""
+    tail = steps[-LAST:]
+    out = {"last_moved_cm": float(np.linalg.norm(tail[-1]["ee"] - tail[0]["ee"])) * 100}
+    if tail[0]["rec"] is not None:
+        out["rho_bar_last_mean"] = float(np.mean([s["rho_bar"] for s in tail]))
+        cos = [np.dot(s["bc"][:3], s["rec"]) / (np.linalg.norm(s["bc"][:3]) * np.linalg.norm(s["rec"]) + 1e-12)
+               for s in tail]
+        out["bc_recovery_cosine_last_mean"] = float(np.mean(cos))
     return out
 
 
@@ -112,6 +122,13 @@ def summarize(eps: list[dict]) -> dict:
     if stalled:
         s["stalled_rho_bar_last_median"] = float(np.median([e["rho_bar_last_mean"] for e in stalled]))
         s["stalled_bc_recovery_cosine_median"] = float(np.median([e["bc_recovery_cosine_last_mean"] for e in stalled]))
+    held = [e for e in eps if e.get("end") == "held"]
+    if held:
+        s["held_last_moved_cm_median"] = float(np.median([e["last_moved_cm"] for e in held]))
+        withr = [e for e in held if "rho_bar_last_mean" in e]
+        if withr:
+            s["held_rho_bar_last_median"] = float(np.median([e["rho_bar_last_mean"] for e in withr]))
+            s["held_bc_recovery_cosine_median"] = float(np.median([e["bc_recovery_cosine_last_mean"] for e in withr]))
     return s
 
 
@@ -132,6 +149,8 @@ def main() -> None:
                    help="BC+R's blend (default: the paper's linear one, which the README's numbers here use)")
     p.add_argument("--carry", action="store_true",
                    help="push mid-carry: 5 steps after the first grasp, with the gripper held closed")
+    p.add_argument("--quadrant", type=int, default=1, choices=(1, 2),
+                   help="1: theta ~ U[0, pi/2) (the authors'); 2: U[pi/2, pi), away from the bin along x (-q2)")
     a = p.parse_args()
     runs = a.results / "runs"
     extra = {} if a.bc_only else {"encoder": runs / "encoder", "density": runs / a.density, "blend": a.blend}
@@ -139,12 +158,14 @@ def main() -> None:
                      seed=a.seed, workers=a.workers, **extra,
                      perturbation=PerturbationConfig(
                          **({} if a.magnitude is None else {"magnitude": a.magnitude}),
-                         **(dict(trigger="grasp", gripper="hold", start_step=5) if a.carry else {})))
+                         **(dict(trigger="grasp", gripper="hold", start_step=5) if a.carry else {}),
+                         **({} if a.quadrant == 1 else dict(theta_low=math.pi / 2, theta_high=math.pi))))
     eps = rollout.map_episodes(cfg, _episode, desc=f"failure modes {a.policy} {a.condition}")
     method = "bc" if a.bc_only else "bcr"
     result = {"policy": a.policy, "method": method, "condition": a.condition, "seed": a.seed,
               "magnitude_m": cfg.perturbation.magnitude, "carry": a.carry, "summary": summarize(eps), "episodes": eps}
     tag = ("-carry" if a.carry else "") + ("" if a.magnitude is None else f"-m{round(a.magnitude * 100)}cm")
+    tag += "" if a.quadrant == 1 else f"-q{a.quadrant}"
     tag += "" if a.bc_only or a.density == "density-pick-and-drop" else f"-{a.density}"
     out = Path(f"benchmarks/results/failures-{a.policy}-{method}-{a.condition}-seed{a.seed}{tag}.json")
     write_json(out, result)
