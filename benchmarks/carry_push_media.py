@@ -16,11 +16,10 @@ repository keeps ``traces.png`` there and episode 1's GIF as ``docs/carry-push-b
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
 import b2m
-from b2m.config import EvalConfig, PerturbationConfig
+from b2m.config import CARRY_PUSH, OTHER_QUADRANT, EvalConfig, PerturbationConfig
 from b2m.data import open_dataset
 from b2m.evaluate.offmanifold import manifold_points
 from b2m.evaluate.rollout import run_episodes, score_recorded
@@ -40,8 +39,7 @@ def main() -> None:
     a = p.parse_args()
     a.out_dir = a.out_dir or Path("benchmarks/results/carry-push" + ("" if a.quadrant == 1 else "-q2"))
     runs = a.results / "runs"
-    theta = {} if a.quadrant == 1 else dict(theta_low=math.pi / 2, theta_high=math.pi)
-    push = PerturbationConfig(magnitude=a.magnitude, trigger="grasp", gripper="hold", start_step=5, **theta)
+    push = PerturbationConfig(magnitude=a.magnitude, **CARRY_PUSH, **(OTHER_QUADRANT if a.quadrant == 2 else {}))
     base = dict(task="pick-and-drop", policy=runs / "bc-pick-and-drop", condition="perturbed", episodes=a.episodes,
                 seed=a.seed, workers=1, perturbation=push, record=a.episodes)
     with open_dataset(a.results / "data" / "pick-and-drop.hdf5") as ds:

@@ -19,18 +19,17 @@ Outcomes, first match wins:
 For stalled episodes it also reports rho_bar and the cosine between BC's and the recovery's
 xyz actions over those last 20 steps: a cosine near -1 means the two cancel in the blend.
 ``--carry``: the push with the object in hand of `benchmarks/carry_push.sh` (begun 5 steps after
-the first grasp, gripper held closed). Writes ``benchmarks/results/failures-<policy>-<condition>-seed<seed>.json``.
+the first grasp, gripper held closed); ``--quadrant 2``: theta ~ U[pi/2, pi), away from the bin. Writes ``benchmarks/results/failures-<policy>-<condition>-seed<seed>.json``.
 """
 
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
 import numpy as np
 
-from b2m.config import EvalConfig, PerturbationConfig
+from b2m.config import CARRY_PUSH, OTHER_QUADRANT, EvalConfig, PerturbationConfig
 from b2m.envs.tabletop import object_in_hand
 from b2m.evaluate import rollout
 from b2m.models.checkpoint import write_json
@@ -158,8 +157,7 @@ def main() -> None:
                      seed=a.seed, workers=a.workers, **extra,
                      perturbation=PerturbationConfig(
                          **({} if a.magnitude is None else {"magnitude": a.magnitude}),
-                         **(dict(trigger="grasp", gripper="hold", start_step=5) if a.carry else {}),
-                         **({} if a.quadrant == 1 else dict(theta_low=math.pi / 2, theta_high=math.pi))))
+                         **(CARRY_PUSH if a.carry else {}), **(OTHER_QUADRANT if a.quadrant == 2 else {})))
     eps = rollout.map_episodes(cfg, _episode, desc=f"failure modes {a.policy} {a.condition}")
     method = "bc" if a.bc_only else "bcr"
     result = {"policy": a.policy, "method": method, "condition": a.condition, "seed": a.seed,

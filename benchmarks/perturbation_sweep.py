@@ -8,7 +8,7 @@ Each point is one `b2m eval` of pick-and-drop under the authors' perturbation pr
 `b2m reproduce` folder and the tables' seeds (``--seed 0``). The 0.10 m point is the
 tables' perturbed cell. Writes ``benchmarks/results/perturbation-sweep.{json,md,png}``.
 
-    python benchmarks/perturbation_sweep.py --results results --carry --magnitudes 0.10 0.20 0.30
+    python benchmarks/perturbation_sweep.py --results results --carry --magnitudes 0.05 0.10 0.15 0.20
 
 ``--carry`` sweeps the push with the object in hand instead (b2m's condition, as in
 ``benchmarks/carry_push.sh``: begun 5 steps after the first grasp, gripper held closed) and
@@ -27,7 +27,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from b2m.config import EvalConfig, PerturbationConfig
+from b2m.config import CARRY_PUSH, EvalConfig, PerturbationConfig
 from b2m.evaluate.rollout import EvalPool, evaluate
 from b2m.models.checkpoint import write_json
 
@@ -48,7 +48,7 @@ def main() -> None:
     a = p.parse_args()
     runs = a.results / "runs"
     name_of = "carry-perturbation-sweep" if a.carry else "perturbation-sweep"
-    when = dict(trigger="grasp", gripper="hold", start_step=5) if a.carry else {}
+    when = CARRY_PUSH if a.carry else {}
     methods = {"BC": {}, "BC+R": {"encoder": runs / "encoder", "density": runs / "density-pick-and-drop",
                                 "blend": a.blend}}
     rows: list[dict] = []

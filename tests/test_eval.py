@@ -122,7 +122,9 @@ def test_step_hook_sees_every_step_and_the_push():
 def test_push_after_the_grasp_keeps_the_object_in_hand():
     from b2m.evaluate.rollout import run_episode
 
-    p = PerturbationConfig(trigger="grasp", gripper="hold", start_step=5)
+    from b2m.config import CARRY_PUSH
+
+    p = PerturbationConfig(**CARRY_PUSH)
     cfg = EvalConfig(task="pick-and-drop", expert=True, condition="perturbed", episodes=1, workers=1, perturbation=p)
     seen = []
     rec = run_episode(cfg, 0, env=make_env("pick-and-drop"),

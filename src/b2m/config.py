@@ -446,6 +446,13 @@ class PerturbationConfig:
             raise ValueError(f"need theta_low < theta_high, got {self.theta_low}, {self.theta_high}")
 
 
+# b2m's push with the object in hand (docs/results.md, "A push with the object in hand"): the authors' push, begun
+# 5 steps after the first grasp (the cylinder is then ~10 cm off the table), with the gripper kept closed.
+CARRY_PUSH = {"trigger": "grasp", "gripper": "hold", "start_step": 5}
+# The other quadrant of push directions, theta ~ U[pi/2, pi): away from the bin along x (the authors': U[0, pi/2)).
+OTHER_QUADRANT = {"theta_low": 1.5707963267948966, "theta_high": 3.141592653589793}
+
+
 @dataclass(frozen=True)
 class EvalConfig:
     """Roll out a policy (BC, BC+recovery, or the scripted demonstrator) for seeded episodes under one condition."""
