@@ -224,6 +224,19 @@ def test_resumed_run_equals_uninterrupted(tiny_demos, tmp_path, monkeypatch, ext
     assert a == b
 
 
+def test_threshold_overrides_follow_the_documented_rule(runs):
+    """Calibrated close and release by default; --gripper-threshold alone is both; both given are both kept."""
+    _, bc, _ = runs
+    calib = json.loads((bc / "config.json").read_text())["calibration"]
+    default = b2m.load_policy(bc)
+    assert (default.gripper_threshold, default.release_threshold) == (calib["gripper_threshold"],
+                                                                      calib["release_threshold"])
+    one = b2m.load_policy(bc, gripper_threshold=0.3)
+    assert (one.gripper_threshold, one.release_threshold) == (0.3, 0.3)
+    both = b2m.load_policy(bc, gripper_threshold=0.3, release_threshold=0.6)
+    assert (both.gripper_threshold, both.release_threshold) == (0.3, 0.6)
+
+
 def test_recovery_on_any_base_policy_matches_the_augmented_bc(runs):
     """A RecoveryWrapper around BC's own actions gives exactly AugmentedPolicy's actions."""
     enc, bc, den = runs

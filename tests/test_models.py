@@ -10,7 +10,8 @@ from b2m.models.checkpoint import RunError, load_model, save_model
 from b2m.models.common import as_image_batch
 from b2m.models.density import DensityConfig, DensityNet, make_mixture
 from b2m.models.encoder import Encoder, EncoderConfig, equivariance_loss
-from b2m.models.policy import BCPolicy, PolicyConfig
+from b2m.config import POLICY_BACKBONES
+from b2m.models.policy import BACKBONES, BCPolicy, PolicyConfig
 from b2m.recovery import BCAgent, Gate, GateConfig, RecoveryConfig, RecoveryPolicy
 from b2m.train.policy import calibrate_gripper, shifted_pairs
 
@@ -23,7 +24,7 @@ def test_output_shapes():
     x = as_image_batch(_images(), 64)
     assert x.shape == (2, 3, 64, 64)
     assert Encoder(EncoderConfig())(x).shape == (2, 3)
-    for backbone in ("cnn", "resnet18"):
+    for backbone in BACKBONES:
         assert BCPolicy(PolicyConfig(backbone=backbone))(x, torch.zeros(2, 1)).shape == (2, 4)
     net = DensityNet(DensityConfig())
     mix, recon = net(x, torch.tensor([0.0, 1.0]))
@@ -34,6 +35,10 @@ def test_output_shapes():
     for size in (96, 128):
         xs = as_image_batch(_images(1, size), size)
         assert Encoder(EncoderConfig(image_size=size))(xs).shape == (1, 3)
+
+
+def test_backbone_names_agree_with_the_config():
+    assert sorted(POLICY_BACKBONES) == sorted(BACKBONES)
 
 
 def test_heads_stay_fp32_under_bf16_autocast():

@@ -196,6 +196,11 @@ class TrainEncoderConfig:
             raise ValueError(f"--augment-shift must be >= 0 (pixels; 0: none), got {self.augment_shift}")
 
 
+# The names of `b2m.models.policy.BACKBONES`, kept here so that parsing a config does not import torch
+# (a test checks that the two agree).
+POLICY_BACKBONES = ("cnn", "resnet18")
+
+
 @dataclass(frozen=True)
 class TrainPolicyConfig:
     """Train the behaviour-cloning policy on demonstrations."""
@@ -226,8 +231,10 @@ class TrainPolicyConfig:
     """'bce' or 'mse' on the gripper bit."""
     augment_shift: int = 4
     """Random-shift augmentation in pixels (the paper: none; 4 measured much better, see the README)."""
-    gripper_quantile: float = 0.25
-    """Calibrate the close threshold as this quantile of p(close) at held-out close moments; 0 keeps 0.5 (the authors')."""
+    gripper_quantile: float = 0.1
+    """Calibrate the close threshold as this quantile of p(close) at held-out close moments; 0 keeps 0.5 (the authors').
+    0.1 measured better than 0.25 (the earlier default) for three BC runs on evaluation seeds 3 and 4: nominal BC 94.0%
+    against 87.5% (benchmarks/close_quantile.py; docs/results.md, "How the defaults were chosen")."""
     release_quantile: float = 0.02
     """Calibrate the release threshold (used while the gripper is closed) as this quantile of p(close) over held-out
     carrying frames; 0 uses the close threshold for both."""
@@ -251,8 +258,8 @@ class TrainPolicyConfig:
 
     def __post_init__(self) -> None:
         _check_train(self.steps, self.batch_size, self.lr, self.eval_every, self.precision)
-        if self.backbone not in ("cnn", "resnet18"):
-            raise ValueError(f"--backbone must be 'cnn' or 'resnet18', got {self.backbone!r}")
+        if self.backbone not in POLICY_BACKBONES:
+            raise ValueError(f"--backbone must be one of {', '.join(POLICY_BACKBONES)}, got {self.backbone!r}")
         if self.pretrained is not None and self.backbone != "resnet18":
             raise ValueError("--pretrained applies only to --backbone resnet18")
         if self.shift_actions < 0:
@@ -500,10 +507,11 @@ class EvalConfig:
     variant, a Schmitt trigger; needs the log gate). 0: no memory, as the paper (1.5 measured no better, 3 lost the
     rescue: docs/results.md, "A hand-over with hysteresis")."""
     gripper_threshold: float | None = None
-    """p(close) at which BC closes the gripper; default: calibrated when the policy was trained (0.5: the authors')."""
+    """p(close) at which BC closes the gripper; default: calibrated when the policy was trained (0.5: the authors').
+    Given alone, it is also the release threshold (one threshold, as the authors' code)."""
     release_threshold: float | None = None
-    """While the gripper is closed, BC opens it when p(close) falls below this; default: calibrated when the policy
-    was trained, else the close threshold."""
+    """While the gripper is closed, BC opens it when p(close) falls below this; default: the one calibrated when the
+    policy was trained, but the close threshold when --gripper-threshold is given or the run has no calibration."""
     solved_by: Path | None = None
     """An earlier eval JSON (e.g. nominal BC): also report rates over the seeds it solved."""
     record: int = 0

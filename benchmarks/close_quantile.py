@@ -1,0 +1,97 @@
+"""BC's close threshold against drop %: the quantile of p(close) at held-out close moments that calibrates it.
+
+    python benchmarks/close_quantile.py --results results --seeds 3 4 \
+        --policies bc-pick-and-drop bc-pick-and-drop-seed1 bc-pick-and-drop-shift1 --quantiles 0.25 0.1 0.05
+
+`b2m train policy` places BC's close threshold at the ``--gripper-quantile`` (default 0.25) of
+p(close) over the held-out demonstrations' close moments. For each BC run under
+<results>/runs and each quantile, this computes that threshold with the same function
+(`b2m.train.policy.calibrate_gripper`, on the run's own valid episodes and action shift),
+then evaluates pick-and-drop with it (`--gripper-threshold`, and `--release-threshold` the
+run's own calibrated one, which `--gripper-threshold` alone would replace): BC alone at nominal, and BC+R (the run's encoder and density, the paper's
+linear blend) at nominal and under the authors' perturbation, 100 episodes per cell and
+evaluation seed. Pick the quantile on seeds disjoint from the tables' (0) and the pooled
+rows' (0-2). Writes one eval JSON per cell under <results>/close-quantile/ and a table in
+``benchmarks/results/close-quantile.{json,md}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import torch
+
+from b2m.config import EvalConfig
+from b2m.data import open_dataset
+from b2m.data.arrays import FlatEpisodes
+from b2m.evaluate.rollout import EvalPool, evaluate, wilson
+from b2m.models.checkpoint import load_model, write_json
+from b2m.train.policy import calibrate_gripper, shifted_pairs
+
+CELLS = {"BC nominal": ("nominal", False), "BC+R nominal": ("nominal", True), "BC+R perturbed": ("perturbed", True)}
+
+
+def thresholds(run: Path, quantiles: list[float]) -> tuple[dict[float, float], float]:
+    """The close threshold that `b2m train policy --gripper-quantile q` would have stored, for each q, and the
+    run's release threshold (which does not depend on q)."""
+    model, cfg = load_model(run, "policy")
+    model.eval()
+    with open_dataset(cfg["train"]["data"]) as ds:
+        valid = FlatEpisodes.load(ds, ds.valid)
+    img, act = shifted_pairs(valid, cfg["train"]["shift_actions"])
+    with torch.no_grad():
+        close = {q: calibrate_gripper(model, valid, img, act, q)["gripper_threshold"] for q in quantiles}
+    return close, cfg["calibration"]["release_threshold"]
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--results", type=Path, default=Path("results"), help="a `b2m reproduce` folder")
+    p.add_argument("--policies", nargs="+", default=["bc-pick-and-drop"], help="pick-and-drop BC runs under <results>/runs")
+    p.add_argument("--quantiles", type=float, nargs="+", default=[0.25, 0.1, 0.05])
+    p.add_argument("--seeds", type=int, nargs="+", default=[3, 4], help="evaluation seeds")
+    p.add_argument("--cells", nargs="+", default=list(CELLS), choices=list(CELLS))
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--out", type=Path, default=Path("benchmarks/results/close-quantile"))
+    a = p.parse_args()
+    runs, out_dir = a.results / "runs", a.results / "close-quantile"
+    rec = {"encoder": runs / "encoder", "density": runs / "density-pick-and-drop"}
+    rows = []
+    with EvalPool(a.workers) as pool:
+        for name in a.policies:
+            close, release = thresholds(runs / name, a.quantiles)
+            for q, t in close.items():
+                for cell in a.cells:
+                    condition, with_recovery = CELLS[cell]
+                    k = n = 0
+                    for s in a.seeds:
+                        tag = f"{name}-q{q:g}-{cell.replace(' ', '-').replace('+', 'p')}-s{s}"
+                        cfg = EvalConfig(task="pick-and-drop", policy=runs / name, condition=condition,
+                                         episodes=a.episodes, seed=s, workers=a.workers, gripper_threshold=t,
+                                         release_threshold=release,
+                                         out=out_dir / f"{tag}.json", **(rec if with_recovery else {}))
+                        summary, _ = evaluate(cfg, pool=pool)
+                        k, n = k + summary["rates"]["drop"]["successes"], n + summary["episodes"]
+                    lo, hi = wilson(k, n)
+                    rows.append({"policy": name, "quantile": q, "threshold": t, "release_threshold": release, "cell": cell, "seeds": a.seeds,
+                                 "successes": k, "episodes": n, "rate": k / n, "ci95": [lo, hi]})
+                    print(f"{name} q={q:g} (threshold {t:.3f}) {cell}: {100 * k / n:.1f}% [{100 * lo:.0f}, "
+                          f"{100 * hi:.0f}]", flush=True)
+    write_json(a.out.with_suffix(".json"), {"seeds": a.seeds, "episodes_per_seed": a.episodes, "rows": rows})
+    lines = [f"| BC run | quantile (threshold) | {' | '.join(a.cells)} |", "|---|---|" + "---|" * len(a.cells)]
+    for name in a.policies:
+        for q in a.quantiles:
+            rs = [r for r in rows if r["policy"] == name and r["quantile"] == q]
+            cells = [f"{100 * r['rate']:.1f} [{100 * r['ci95'][0]:.0f}, {100 * r['ci95'][1]:.0f}]" for r in rs]
+            lines.append(f"| {name} | {q:g} ({rs[0]['threshold']:.3f}) | {' | '.join(cells)} |")
+    text = f"Drop %, pooled over evaluation seeds {a.seeds}, {a.episodes} episodes each\n\n" + "\n".join(lines) + "\n"
+    tmp = a.out.with_suffix(".md.tmp")
+    tmp.write_text(text)
+    tmp.replace(a.out.with_suffix(".md"))
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
