@@ -5,12 +5,12 @@ import pytest
 import torch
 from torch import distributions as D
 
+from b2m.config import POLICY_BACKBONES
 from b2m.data.arrays import FlatEpisodes
 from b2m.models.checkpoint import RunError, load_model, save_model
 from b2m.models.common import as_image_batch
 from b2m.models.density import DensityConfig, DensityNet, make_mixture
 from b2m.models.encoder import Encoder, EncoderConfig, equivariance_loss
-from b2m.config import POLICY_BACKBONES
 from b2m.models.policy import BACKBONES, BCPolicy, PolicyConfig
 from b2m.recovery import BCAgent, Gate, GateConfig, RecoveryConfig, RecoveryPolicy
 from b2m.train.policy import calibrate_gripper, shifted_pairs

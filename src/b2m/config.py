@@ -233,8 +233,9 @@ class TrainPolicyConfig:
     """Random-shift augmentation in pixels (the paper: none; 4 measured much better, see the README)."""
     gripper_quantile: float = 0.1
     """Calibrate the close threshold as this quantile of p(close) at held-out close moments; 0 keeps 0.5 (the authors').
-    0.1 measured better than 0.25 (the earlier default) for three BC runs on evaluation seeds 3 and 4: nominal BC 94.0%
-    against 87.5% (benchmarks/close_quantile.py; docs/results.md, "How the defaults were chosen")."""
+    0.1 measured at least as well as 0.25 (the earlier default) in every cell, for three BC runs on evaluation seeds 3
+    and 4; the default BC alone dropped 94.0% at nominal against 87.5% (benchmarks/close_quantile.py; docs/results.md,
+    "How the defaults were chosen")."""
     release_quantile: float = 0.02
     """Calibrate the release threshold (used while the gripper is closed) as this quantile of p(close) over held-out
     carrying frames; 0 uses the close threshold for both."""
@@ -508,7 +509,7 @@ class EvalConfig:
     rescue: docs/results.md, "A hand-over with hysteresis")."""
     gripper_threshold: float | None = None
     """p(close) at which BC closes the gripper; default: calibrated when the policy was trained (0.5: the authors').
-    Given alone, it is also the release threshold (one threshold, as the authors' code)."""
+    Given alone, it is also the release threshold (one threshold, as in the authors' code)."""
     release_threshold: float | None = None
     """While the gripper is closed, BC opens it when p(close) falls below this; default: the one calibrated when the
     policy was trained, but the close threshold when --gripper-threshold is given or the run has no calibration."""

@@ -79,10 +79,10 @@ def calibrate_gripper(model: BCPolicy, valid: FlatEpisodes, img: np.ndarray, act
 
     A demonstration closes the gripper once, at the bottom of its descent, after several
     open-gripper frames that look almost the same. BC then learns p(close) of about
-    1 / (frames at the bottom), well under 0.5 (median 0.24 on our held-out demos), and a
-    0.5 threshold makes it hover over the object without closing. The close threshold is
-    the q-quantile of p(close) at held-out close moments; q = 0, or data without close
-    moments (push), keep the authors' 0.5.
+    1 / (frames at the bottom), well under 0.5 (medians of 0.16-0.33 on our held-out demos),
+    and a 0.5 threshold makes it hover over the object without closing. The close threshold
+    is the q-quantile of p(close) at held-out close moments (q = 0.1 by default: 0.25 left
+    some runs hovering too); q = 0, or data without close moments (push), keep the authors' 0.5.
 
     Release needs its own threshold. While the gripper is closed, it opens when p(close)
     falls below the release threshold: the ``release_q``-quantile of p(close) over held-out
