@@ -1,41 +1,33 @@
 #!/usr/bin/env bash
-# The pick-and-drop cells with another BC training seed or backbone, on the encoder and density of a `b2m reproduce`
-# folder.
-#   [BACKBONE=cnn|resnet18] [METHODS="bc bcr-linear ..."] \
-#       bash benchmarks/bc_seed_cells.sh [results] [BC_SEED] [EVAL_SEEDS...]
-#   (defaults: cnn, all four methods, results 1 0 1 2)
-# Trains BC with `--seed BC_SEED --backbone BACKBONE` (otherwise the default recipe) into
-# <results>/runs/bc-pick-and-drop-seed<BC_SEED> (cnn) or bc-pick-and-drop-<BACKBONE>-seed<BC_SEED> unless it is there,
-# then evaluates it nominal and perturbed (the authors' protocol), 100 episodes per cell and evaluation seed: BC
-# alone, BC+R with the paper's linear blend, with `--blend tangent` and with `--gate-persist 3`. JSONs in
+# The pick-and-drop cells with another BC training seed, on the encoder and density of a `b2m reproduce` folder.
+#   bash benchmarks/bc_seed_cells.sh [results] [BC_SEED] [EVAL_SEEDS...]     (default: results 1 0 1 2)
+# Trains BC with `--seed BC_SEED` (the default recipe) into <results>/runs/bc-pick-and-drop-seed<BC_SEED> unless it
+# is there, then evaluates it nominal and perturbed (the authors' protocol), 100 episodes per cell and evaluation
+# seed: BC alone, BC+R with the paper's linear blend, with `--blend tangent` and with `--gate-persist 3`. JSONs in
 # <results>/bc-seeds/; prints one line per cell, then every cell pooled over the evaluation seeds.
 set -euo pipefail
 R=${1:-results}; BC_SEED=${2:-1}; shift 2 || true
 SEEDS=${*:-0 1 2}
 export MUJOCO_GL=egl
-BACKBONE=${BACKBONE:-cnn}
-TAG=bc$BC_SEED; NAME=bc-pick-and-drop-seed$BC_SEED
-if [ $BACKBONE != cnn ]; then TAG=$BACKBONE-bc$BC_SEED; NAME=bc-pick-and-drop-$BACKBONE-seed$BC_SEED; fi
-B=.venv/bin/b2m; RUNS=$R/runs; POL=$RUNS/$NAME; OUT=$R/bc-seeds; mkdir -p $OUT
+B=.venv/bin/b2m; RUNS=$R/runs; POL=$RUNS/bc-pick-and-drop-seed$BC_SEED; OUT=$R/bc-seeds; mkdir -p $OUT
 source benchmarks/common.sh
-[ -f $POL/model.safetensors ] || $B train policy --data $R/data/pick-and-drop.hdf5 --out $POL --seed $BC_SEED \
-    --backbone $BACKBONE
+[ -f $POL/model.safetensors ] || $B train policy --data $R/data/pick-and-drop.hdf5 --out $POL --seed $BC_SEED
 REC="--encoder $RUNS/encoder --density $RUNS/density-pick-and-drop"
 declare -A FLAGS=([bc]="" [bcr-linear]="$REC" [bcr-tangent]="$REC --blend tangent" [bcr-persist3]="$REC --gate-persist 3")
-METHODS=${METHODS:-bc bcr-linear bcr-tangent bcr-persist3}
+METHODS="bc bcr-linear bcr-tangent bcr-persist3"
 for s in $SEEDS; do
   for c in nominal perturbed; do
     for m in $METHODS; do
-      f=$OUT/$TAG-s$s-$c-$m.json
+      f=$OUT/bc$BC_SEED-s$s-$c-$m.json
       $B eval --task pick-and-drop --condition $c --policy $POL ${FLAGS[$m]} --seed $s --out $f > /dev/null
-      show $f "BC $BACKBONE seed $BC_SEED, eval seed $s, $c $m:"
+      show $f "BC seed $BC_SEED, eval seed $s, $c $m:"
     done
   done
 done
 args=()
 for c in nominal perturbed; do
   for m in $METHODS; do
-    args+=(--group "BC $BACKBONE seed $BC_SEED $c $m" $(for s in $SEEDS; do echo $OUT/$TAG-s$s-$c-$m.json; done))
+    args+=(--group "BC seed $BC_SEED $c $m" $(for s in $SEEDS; do echo $OUT/bc$BC_SEED-s$s-$c-$m.json; done))
   done
 done
 .venv/bin/python benchmarks/pool_cells.py "${args[@]}"
