@@ -3,25 +3,26 @@
     python benchmarks/eps_quantile.py --results results --seeds 3 4 --quantiles 0.05 0.02 0.01 0.005
 
 `b2m train density` sets the gate's offset eps at the ``--calibration-quantile`` (default
-0.05) of log rho over the held-out demonstrations' latents. For each quantile this recomputes
+0.02; 0.05 until 2026-12-14, chosen with this script) of log rho over the held-out demonstrations' latents. For each quantile this recomputes
 eps with the training code's own function (`b2m.train.density.calibrate`, on the run's
 valid episodes and its encoder's latents), then evaluates BC+R with it (`--eps`) on the
 reproduced tables' BC+R cells: pick-and-drop with the BC and with the shifted-action BC, each
 at nominal and under the authors' perturbation, and push at nominal. BC alone is evaluated
 once per cell, as the reference. The paper's linear blend unless ``--blend``; 100 episodes per
 cell and evaluation seed. Choose on seeds disjoint from the tables' (0) and the pooled rows'
-(0-2). Writes one eval JSON per cell under <results>/eps-quantile/ and a table in
+(0-2). A cell whose eval JSON is already there with the same settings is read, not rerun. Writes one eval JSON per cell under <results>/eps-quantile/ and a table in
 ``benchmarks/results/eps-quantile[-<blend>].{json,md}``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 import torch
 
-from b2m.config import EvalConfig
+from b2m.config import EvalConfig, to_json_dict
 from b2m.data import open_dataset
 from b2m.data.arrays import FlatEpisodes
 from b2m.evaluate.rollout import EvalPool, evaluate, wilson
@@ -49,6 +50,18 @@ def eps_at(density: Path, quantiles: list[float]) -> dict[float, float]:
         train, valid = FlatEpisodes.load(ds, ds.train), FlatEpisodes.load(ds, ds.valid)
     z_valid = encode_all(encoder, valid)
     return {q: calibrate(net, valid, z_valid, train, q)["eps_log"] for q in quantiles}
+
+
+def done(cfg: EvalConfig) -> dict | None:
+    """The summary of an earlier run of exactly this cell, so that adding seeds or quantiles reruns nothing else."""
+    try:
+        summary = json.loads(Path(cfg.out).read_text())
+    except (OSError, ValueError):
+        return None
+    ignore = ("workers", "out")
+    same = {k: v for k, v in summary.get("config", {}).items() if k not in ignore} == \
+        {k: v for k, v in to_json_dict(cfg).items() if k not in ignore}
+    return summary if same else None
 
 
 def main() -> None:
@@ -84,7 +97,7 @@ def main() -> None:
             tag = f"{name.replace(' ', '-')}-" + ("bc" if q is None else f"q{q:g}{variant}") + f"-s{s}"
             cfg = EvalConfig(task=task, policy=runs / policy, condition=condition, episodes=a.episodes, seed=s,
                              workers=a.workers, out=out_dir / f"{tag}.json", **kw)
-            summary, _ = evaluate(cfg, pool=pool)
+            summary = done(cfg) or evaluate(cfg, pool=pool)[0]
             k, n = k + summary["rates"][metric]["successes"], n + summary["episodes"]
         lo, hi = wilson(k, n)
         rows.append({"cell": name, "quantile": q, "eps": None if q is None else eps[density][q], "metric": metric,

@@ -308,8 +308,12 @@ class TrainDensityConfig:
     """Centre o_0 on the per-pixel mean of the training first images instead of on 0.5 (b2m's variant, not the
     default: the MDN learns to read o_0 on more seeds, with a better valid NLL and AUROC, but it rescued about
     half as many perturbed episodes; see docs/results.md, "A density that reads o_0 sooner")."""
-    calibration_quantile: float = 0.05
-    """eps is calibrated as this quantile of log rho over held-out demonstration latents."""
+    calibration_quantile: float = 0.02
+    """eps is calibrated as this quantile of log rho over held-out demonstration latents. 0.02 (the issue's 0.05 until
+    2026-12-14) measured better on evaluation seeds 3-6, disjoint from the tables': summed over the five BC+R cells
+    221.5 points against 214.2, perturbed drop 29.8% against 24.8%, nominal 91.0% against 88.0%; 0.01 was level in
+    the sum (224.2) with less rescue after a push (23.5%) (benchmarks/eps_quantile.py; docs/results.md, "How the
+    defaults were chosen")."""
     eval_every: int = 250
     """Evaluate the valid NLL (and keep the best) every this many steps."""
     precision: str = "fp32"
@@ -356,7 +360,8 @@ class EnsembleDensityConfig:
     Train more seeds than you keep: a seed whose MDN never learned to read o_0 blurs the average (docs/results.md,
     "Choosing the members")."""
     calibration_quantile: float = 0.05
-    """eps is calibrated as this quantile of the ensemble's log rho over held-out demonstration latents."""
+    """eps is calibrated as this quantile of the ensemble's log rho over held-out demonstration latents (0.05: the
+    single density's default moved to 0.02 on 2026-12-14; the ensemble was not measured again, so it keeps 0.05)."""
     overwrite: bool = False
     """Replace an existing run in `out`."""
 
