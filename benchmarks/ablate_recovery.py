@@ -23,7 +23,8 @@ from b2m.models.checkpoint import read_run_config, write_json
 
 
 def variants(cal: dict, grip: dict, runs: Path) -> dict[str, dict]:
-    """The grid, around the calibrated defaults (eps = 5% quantile of held-out log rho, tau 0.5, eta = median step;
+    """The grid, around the calibrated defaults (eps = the density run's calibrated quantile of held-out log rho, 2% by
+    default, 5% before 2026-12-14; tau 0.5; eta = median step;
     the policy's close and release thresholds, ``grip``).
 
     A density run ``density-pick-and-drop-short`` beside the reproduced one (e.g. trained with
