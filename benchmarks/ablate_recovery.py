@@ -19,7 +19,7 @@ from pathlib import Path
 
 from b2m.config import EvalConfig
 from b2m.evaluate.rollout import EvalPool, evaluate, wilson
-from b2m.models.checkpoint import read_run_config, write_json
+from b2m.models.checkpoint import read_run_config, write_json, write_text
 
 
 def variants(cal: dict, grip: dict, runs: Path) -> dict[str, dict]:
@@ -118,9 +118,7 @@ def main() -> None:
         cell = lambda m: f"{100 * m['rate']:.0f} [{100 * m['ci95'][0]:.0f}, {100 * m['ci95'][1]:.0f}]"  # noqa: E731
         rb = "-" if r["rho_bar_mean"] is None else f"{r['rho_bar_mean']:.2f}"
         lines.append(f"| {name} | {cell(r['grasp'])} | {cell(r['drop'])} | {rb} |")
-    tmp = a.out_dir / f"{stem}.md.tmp"
-    tmp.write_text("\n".join(lines) + "\n")
-    tmp.replace(a.out_dir / f"{stem}.md")
+    write_text(a.out_dir / f"{stem}.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
 
 

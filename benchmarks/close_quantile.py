@@ -26,7 +26,7 @@ from b2m.config import EvalConfig
 from b2m.data import open_dataset
 from b2m.data.arrays import FlatEpisodes
 from b2m.evaluate.rollout import EvalPool, evaluate, wilson
-from b2m.models.checkpoint import load_model, write_json
+from b2m.models.checkpoint import load_model, write_json, write_text
 from b2m.train.policy import calibrate_gripper, shifted_pairs
 
 CELLS = {"BC nominal": ("nominal", False), "BC+R nominal": ("nominal", True), "BC+R perturbed": ("perturbed", True)}
@@ -87,9 +87,7 @@ def main() -> None:
             cells = [f"{100 * r['rate']:.1f} [{100 * r['ci95'][0]:.0f}, {100 * r['ci95'][1]:.0f}]" for r in rs]
             lines.append(f"| {name} | {q:g} ({rs[0]['threshold']:.3f}) | {' | '.join(cells)} |")
     text = f"Drop %, pooled over evaluation seeds {a.seeds}, {a.episodes} episodes each\n\n" + "\n".join(lines) + "\n"
-    tmp = a.out.with_suffix(".md.tmp")
-    tmp.write_text(text)
-    tmp.replace(a.out.with_suffix(".md"))
+    write_text(a.out.with_suffix(".md"), text)
     print(text)
 
 

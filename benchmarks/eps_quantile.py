@@ -26,7 +26,7 @@ from b2m.config import EvalConfig, to_json_dict
 from b2m.data import open_dataset
 from b2m.data.arrays import FlatEpisodes
 from b2m.evaluate.rollout import EvalPool, evaluate, wilson
-from b2m.models.checkpoint import load_model, read_run_config, write_json
+from b2m.models.checkpoint import load_model, read_run_config, write_json, write_text
 from b2m.train.density import calibrate
 from b2m.train.encoder import encode_all
 
@@ -121,9 +121,7 @@ def main() -> None:
     eps_line = "; ".join(f"{d}: " + ", ".join(f"q={q:g} {e:.2f}" for q, e in eps[d].items()) for d in densities)
     text = (f"Drop % (push: complete %), pooled over evaluation seeds {a.seeds}, {a.episodes} episodes each; "
             f"blend {a.blend}, gate window {a.gate_persist}. eps: {eps_line}\n\n" + "\n".join(lines) + "\n")
-    tmp = out.with_suffix(".md.tmp")
-    tmp.write_text(text)
-    tmp.replace(out.with_suffix(".md"))
+    write_text(out.with_suffix(".md"), text)
     print(text)
 
 

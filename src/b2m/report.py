@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Any
 
 from b2m.config import to_json_dict
-from b2m.models.checkpoint import write_json
+from b2m.models.checkpoint import write_json, write_text
 
 ROW_TITLES = {
     "nominal": "Pick-and-drop",
@@ -78,10 +78,7 @@ def write_report(out: Path, cfg, results: dict, paper: dict, diag: dict, density
     total = sum(stage_wall.values())
     lines += ["", f"Wall time of this invocation: {wall:.0f} s; all stages as they ran (cached ones included): "
               f"{total:.0f} s = {total / 60:.1f} min. See `run.log` for the stages, versions and seeds.", ""]
-    md = out / "results.md"
-    tmp = md.with_name(".results.md.tmp")
-    tmp.write_text("\n".join(lines))
-    tmp.replace(md)
+    write_text(out / "results.md", "\n".join(lines))
     write_json(out / "results.json", {
         "preset": cfg.preset, "config": to_json_dict(cfg), "wall_s": wall, "stage_wall_s": stage_wall,
         "cells": [{"task": t, "row": r, "method": m, "rates": s["rates"],

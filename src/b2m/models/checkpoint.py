@@ -34,12 +34,17 @@ class RunError(ValueError):
     """A run folder that cannot be used; the message names the folder, the problem and the fix."""
 
 
-def write_json(path: Path, obj: Any) -> None:
+def write_text(path: Path, text: str) -> None:
     """Atomic: write a sibling temp file, then rename it over ``path``."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(json.dumps(obj, indent=2, default=str))
+    tmp.write_text(text)
     os.replace(tmp, path)
+
+
+def write_json(path: Path, obj: Any) -> None:
+    """Atomic, as :func:`write_text`."""
+    write_text(path, json.dumps(obj, indent=2, default=str))
 
 
 def save_tensors(path: Path, tensors: dict[str, torch.Tensor]) -> None:
