@@ -492,3 +492,48 @@ def test_ema_run_saves_the_averaged_weights(tiny_demos, tmp_path):
 
     with pytest.raises(ValueError, match=r"--ema-decay must be in \[0, 1\)"):
         TrainPolicyConfig(ema_decay=1.0)
+
+
+def test_calibrate_recomputes_thresholds_without_touching_the_weights(runs, tiny_demos, tiny_push, tmp_path, capsys):
+    import shutil
+
+    enc, bc0, den0 = runs
+    bc, den = tmp_path / "bc", tmp_path / "den"  # copies: the module's runs stay as trained
+    shutil.copytree(bc0, bc)
+    shutil.copytree(den0, den)
+    weights = {r: (r / "model.safetensors").read_bytes() for r in (bc, den)}
+    before = {r: json.loads((r / "config.json").read_text()) for r in (bc, den)}
+    # At the quantiles it was trained with, a run's calibration comes out as training wrote it.
+    assert main(["calibrate", "density", str(den), "--encoder", str(enc), "--data", str(tiny_demos)]) == 0
+    assert main(["calibrate", "policy", str(bc), "--data", str(tiny_demos)]) == 0
+    for r in (bc, den):
+        assert json.loads((r / "config.json").read_text()) == before[r]
+    # Another quantile: eps moves with it, and config.json records the quantile that made it.
+    assert main(["calibrate", "density", str(den), "--encoder", str(enc), "--data", str(tiny_demos),
+                 "--quantile", "0.5"]) == 0
+    after = json.loads((den / "config.json").read_text())
+    assert after["calibration"]["quantile"] == after["train"]["calibration_quantile"] == 0.5
+    assert after["calibration"]["eps_log"] > before[den]["calibration"]["eps_log"]
+    assert after["calibration"]["eps_log"] == pytest.approx(after["calibration"]["log_rho_valid_median"])
+    assert main(["calibrate", "policy", str(bc), "--data", str(tiny_demos), "--gripper-quantile", "0",
+                 "--release-quantile", "0"]) == 0
+    grip = json.loads((bc / "config.json").read_text())
+    assert grip["calibration"]["gripper_threshold"] == grip["calibration"]["release_threshold"] == 0.5  # the authors'
+    assert grip["train"]["gripper_quantile"] == 0 and grip["model"] == before[bc]["model"]
+    for r in (bc, den):
+        assert (r / "model.safetensors").read_bytes() == weights[r]
+    # Refusals name the problem and the fix, and leave config.json as it was.
+    kept = (den / "config.json").read_text()
+    capsys.readouterr()
+    assert main(["calibrate", "density", str(den), "--encoder", str(enc), "--data", str(tiny_push)]) == 2
+    assert "but" in (err := capsys.readouterr().err) and "pass --data with the dataset it was trained on" in err
+    assert main(["calibrate", "density", str(den), "--encoder", str(enc), "--data", str(tmp_path / "none.hdf5")]) == 2
+    assert "pass --data" in capsys.readouterr().err
+    other = tmp_path / "enc2"
+    shutil.copytree(enc, other)
+    save_model(other, "encoder", Encoder(EncoderConfig(channels=16)), json.loads((enc / "config.json").read_text())["train"])
+    assert main(["calibrate", "density", str(den), "--encoder", str(other), "--data", str(tiny_demos)]) == 2
+    assert "another encoder" in capsys.readouterr().err
+    assert main(["calibrate", "policy", str(den)]) == 2
+    assert "'density' run, but a 'policy' run" in capsys.readouterr().err
+    assert (den / "config.json").read_text() == kept

@@ -37,6 +37,20 @@ def test_reproduce_smoke_end_to_end(tmp_path):
     log2 = (moved / "run.log").read_text()[len(log):]
     assert "[run]" not in log2 and log2.count("[cached]") >= 20
     assert json.loads((moved / "results.json").read_text())["cells"] == res["cells"]
+    # Another eps quantile recalibrates the trained densities instead of retraining them, keeps BC's cells, which
+    # never read the density, and re-evaluates BC+R's.
+    weights = {t: (moved / "runs" / f"density-{t}" / "model.safetensors").read_bytes() for t in ("pick-and-drop", "push")}
+    assert main(["reproduce", "--preset", "smoke", "--out", str(moved), "--calibration-quantile", "0.3"]) == 0
+    log3 = (moved / "run.log").read_text()[len(log) + len(log2):]
+    assert "[run]    train" not in log3 and log3.count("[recal]  train density") == 2
+    assert re.search(r"\[cached\] eval pick-and-drop nominal BC \(", log3)
+    assert re.search(r"\[run\]    eval pick-and-drop nominal BC\+R \(", log3)
+    for t, w in weights.items():
+        run = json.loads((moved / "runs" / f"density-{t}" / "config.json").read_text())
+        assert run["calibration"]["quantile"] == run["train"]["calibration_quantile"] == 0.3
+        assert (moved / "runs" / f"density-{t}" / "model.safetensors").read_bytes() == w
+    assert main(["reproduce", "--preset", "smoke", "--out", str(moved), "--calibration-quantile", "0.3"]) == 0
+    assert "[run]" not in (moved / "run.log").read_text()[len(log) + len(log2) + len(log3):]
 
 
 def test_reproduce_with_a_density_ensemble_and_the_tangent_blend(tmp_path, monkeypatch):
@@ -81,3 +95,37 @@ def test_a_nested_field_at_its_neutral_value_keeps_the_stage_hash(tmp_path):
     assert "trigger" not in p and "gripper" not in p and p["push_steps"] == 35
     moved = C.EvalConfig(expert=True, condition="perturbed", perturbation=C.PerturbationConfig(trigger="grasp", gripper="hold"))
     assert {"trigger": "grasp", "gripper": "hold"}.items() <= pl.portable(moved)["perturbation"].items()
+
+
+def test_a_stage_that_differs_only_in_calibration_is_recalibrated_not_retrained(tmp_path):
+    from dataclasses import replace
+
+    from b2m import config as C
+    from b2m.evaluate.reproduce import Pipeline
+
+    pl = Pipeline(C.ReproduceConfig(out=tmp_path / "r", preset="smoke"))
+    run = tmp_path / "r" / "runs" / "den"
+    calls: list[str] = []
+
+    def train(cfg):
+        def fn():
+            run.mkdir(parents=True, exist_ok=True)
+            (run / "model.safetensors").write_bytes(b"w")
+            (run / "config.json").write_text(json.dumps({"train": C.to_json_dict(cfg)}))
+            calls.append("train")
+        return fn
+
+    def stage(cfg):
+        recal = (("calibration_quantile",), lambda: calls.append("recal"))
+        pl.stage("train den", run / "model.safetensors", cfg, train(cfg), (), recal)
+
+    first = C.TrainDensityConfig(out=run, calibration_quantile=0.05)
+    stage(first)
+    stage(replace(first, calibration_quantile=0.02))  # only the quantile: recalibrated
+    stage(replace(first, calibration_quantile=0.02))  # and then cached
+    assert calls == ["train", "recal"]
+    stage(replace(first, calibration_quantile=0.02, steps=10))  # a field that changes the weights: retrained
+    assert calls == ["train", "recal", "train"]
+    # Judged against what the run folder says trained it: a run from before the field exists is retrained.
+    (run / "config.json").write_text(json.dumps({"train": {}}))
+    assert not pl.made_by_recalibratable(run, first, (), pl.stage_hash(first, ()), ("calibration_quantile",))

@@ -74,6 +74,8 @@ def _register_optional() -> None:
         ("train", "policy"): ("TrainPolicyConfig", "b2m.train.policy", "run"),
         ("train", "density"): ("TrainDensityConfig", "b2m.train.density", "run"),
         ("ensemble",): ("EnsembleDensityConfig", "b2m.train.density", "run_ensemble"),
+        ("calibrate", "policy"): ("CalibratePolicyConfig", "b2m.train.policy", "recalibrate"),
+        ("calibrate", "density"): ("CalibrateDensityConfig", "b2m.train.density", "recalibrate"),
         ("diagnose", "encoder"): ("DiagnoseEncoderConfig", "b2m.train.diagnostics", "run_diagnose"),
         ("collect", "rollouts"): ("CollectRolloutsConfig", "b2m.evaluate.harvest", "run"),
         ("eval",): ("EvalConfig", "b2m.evaluate.cli", "run"),

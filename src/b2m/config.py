@@ -377,6 +377,43 @@ class EnsembleDensityConfig:
 
 
 @dataclass(frozen=True)
+class CalibratePolicyConfig:
+    """Recompute a trained BC run's gripper thresholds on its held-out episodes, without retraining."""
+
+    run: tyro.conf.Positional[Path]
+    """Run folder of the policy (from `b2m train policy`); its config.json gets the new thresholds."""
+    data: Path | None = None
+    """The demonstrations it was trained on (default: the path its config.json names)."""
+    gripper_quantile: float = TrainPolicyConfig.gripper_quantile
+    """As `b2m train policy --gripper-quantile` (default: that command's)."""
+    release_quantile: float = TrainPolicyConfig.release_quantile
+    """As `b2m train policy --release-quantile` (default: that command's)."""
+
+    def __post_init__(self) -> None:
+        _check_fraction("--gripper-quantile", self.gripper_quantile)
+        _check_fraction("--release-quantile", self.release_quantile)
+
+
+@dataclass(frozen=True)
+class CalibrateDensityConfig:
+    """Recompute a trained density run's eps (and eta) on its held-out episodes, without retraining."""
+
+    run: tyro.conf.Positional[Path]
+    """Run folder of the density (from `b2m train density` or `b2m ensemble`); its config.json gets the new values."""
+    data: Path | None = None
+    """The demonstrations it was fitted to (default: the path its config.json names)."""
+    encoder: Path | None = None
+    """The encoder it was fitted with (default: the run its config.json names; checked against the recorded digest)."""
+    quantile: float | None = None
+    """eps is this quantile of held-out log rho. Default: that of the command that made the run (`b2m train density
+    --calibration-quantile`, or `b2m ensemble`'s)."""
+
+    def __post_init__(self) -> None:
+        if self.quantile is not None and not 0 < self.quantile < 1:
+            raise ValueError(f"--quantile must be in (0, 1), got {self.quantile}")
+
+
+@dataclass(frozen=True)
 class DiagnoseEncoderConfig:
     """Measure a trained encoder: equivariance residual, latent error vs ground truth, latent map."""
 
@@ -633,8 +670,20 @@ class ReproduceConfig:
     """Rerun every stage even if its cached output matches its config."""
     workers: int = field(default_factory=lambda: __import__("os").cpu_count() or 1)
     """Evaluation worker processes."""
+    gripper_quantile: float | None = None
+    """BC's close-threshold quantile, as `b2m train policy --gripper-quantile` (default: that command's). Changing it
+    in an existing results folder recalibrates its BC runs in seconds (`b2m calibrate policy`) instead of
+    retraining them, then re-evaluates the cells that use them."""
+    calibration_quantile: float | None = None
+    """The gate's eps quantile of held-out log rho, as `b2m train density --calibration-quantile` (default: that
+    command's; `b2m ensemble`'s for the ensemble preset). Changing it recalibrates the density runs in seconds
+    (`b2m calibrate density`) instead of retraining them, then re-evaluates the BC+R cells."""
 
     def __post_init__(self) -> None:
+        if self.gripper_quantile is not None:
+            _check_fraction("--gripper-quantile", self.gripper_quantile)
+        if self.calibration_quantile is not None and not 0 < self.calibration_quantile < 1:
+            raise ValueError(f"--calibration-quantile must be in (0, 1), got {self.calibration_quantile}")
         presets = ("paper", "paper-resnet18", "paper-ensemble", "quick", "smoke")
         if self.preset not in presets:
             raise ValueError(f"--preset must be one of {', '.join(presets)}; got {self.preset!r}")

@@ -115,26 +115,53 @@ class Pipeline:
         with self.log_path.open("a") as f:
             f.write(line + "\n")
 
-    def stage(self, name: str, output: Path, cfg: Any, fn: Callable[[], Any], deps: tuple[str, ...] = ()) -> str:
-        """Run ``fn`` unless ``output`` was made by the same config (and the same upstream stages)."""
-        body = json.dumps({"config": self.portable(cfg), "deps": [self.hashes[d] for d in deps],
-                           "version": b2m.__version__}, sort_keys=True, default=str)
-        h = hashlib.sha256(body.encode()).hexdigest()[:16]
+    def stage(self, name: str, output: Path, cfg: Any, fn: Callable[[], Any], deps: tuple[str, ...] = (),
+              recalibrate: tuple[tuple[str, ...], Callable[[], Any]] | None = None) -> str:
+        """Run ``fn`` unless ``output`` was made by the same config (and the same upstream stages).
+
+        ``recalibrate`` = (fields, refresh) for a training stage: when ``output`` was made by a
+        config that differs from ``cfg`` only in those fields (calibration quantiles, which
+        never change the weights), ``refresh()`` recalibrates the run in seconds instead of
+        ``fn()`` retraining it.
+        """
+        h = self.stage_hash(cfg, deps)
         marker = output.with_name(output.name + ".stage.json")
         done = json.loads(marker.read_text()) if marker.exists() else {}
         if not self.cfg.force and output.exists() and done.get("hash") == h:
             self.log(f"[cached] {name} ({h})")
             self.stage_wall[name] = float(done.get("wall_s", 0.0))
-        else:
-            marker.unlink(missing_ok=True)
-            t = time.perf_counter()
-            self.log(f"[run]    {name} ({h}) seed={self.cfg.seed}")
-            fn()
-            self.stage_wall[name] = time.perf_counter() - t
-            write_json(marker, {"hash": h, "stage": name, "wall_s": self.stage_wall[name]})
-            self.log(f"[done]   {name} in {self.stage_wall[name]:.1f} s")
+            self.hashes[name] = h
+            return h
+        step, action = fn, "run"
+        if (not self.cfg.force and output.exists() and recalibrate is not None
+                and self.made_by_recalibratable(output.parent, cfg, deps, done.get("hash"), recalibrate[0])):
+            step, action = recalibrate[1], "recal"
+        marker.unlink(missing_ok=True)
+        t = time.perf_counter()
+        self.log(f"{'[' + action + ']':<9}{name} ({h}) seed={self.cfg.seed}" + ("; only its calibration quantiles changed, "
+                                                                   "the trained weights are kept" if step is not fn else ""))
+        step()
+        wall = time.perf_counter() - t
+        # A recalibrated stage keeps its training's wall time, which the report sums as training time.
+        self.stage_wall[name] = wall if step is fn else float(done.get("wall_s", 0.0))
+        write_json(marker, {"hash": h, "stage": name, "wall_s": self.stage_wall[name]})
+        self.log(f"[done]   {name} in {wall:.1f} s")
         self.hashes[name] = h
         return h
+
+    def stage_hash(self, cfg: Any, deps: tuple[str, ...]) -> str:
+        body = json.dumps({"config": self.portable(cfg), "deps": [self.hashes[d] for d in deps],
+                           "version": b2m.__version__}, sort_keys=True, default=str)
+        return hashlib.sha256(body.encode()).hexdigest()[:16]
+
+    def made_by_recalibratable(self, run: Path, cfg: Any, deps: tuple[str, ...], made: str | None,
+                               fields: tuple[str, ...]) -> bool:
+        """Whether the stage hash ``made`` is that of ``cfg`` with ``fields`` as the run folder's config.json has them."""
+        try:
+            trained = json.loads((run / "config.json").read_text()).get("train", {})
+            return made is not None and made == self.stage_hash(replace(cfg, **{f: trained[f] for f in fields}), deps)
+        except (OSError, ValueError, KeyError, TypeError):  # no such run, or one from before those fields
+            return False
 
     def portable(self, cfg: Any) -> dict[str, Any]:
         """``cfg`` as hashed: paths inside the output folder relative to it, and no worker count.
@@ -184,26 +211,35 @@ class Pipeline:
                                    diagnose_data=(d / "pick-and-drop.hdf5", d / "push.hdf5"), **common)
         self.stage("train encoder", enc.out / "model.safetensors", enc, lambda: encoder.run(enc),
                    ("collect explore", "collect pick-and-drop", "collect push"))
+        # Only the quantiles the user set: left at None they stay out of the configs as given, and so of the hashes.
+        close_q = {} if self.cfg.gripper_quantile is None else {"gripper_quantile": self.cfg.gripper_quantile}
+        eps_q = {} if self.cfg.calibration_quantile is None else {"calibration_quantile": self.cfg.calibration_quantile}
         for task in ("pick-and-drop", "push"):
             shifts = (0, 1) if task == "pick-and-drop" else (0,)
             for k in shifts:
                 name = f"bc-{task}" + ("-shift1" if k else "")
                 pc = C.TrainPolicyConfig(data=d / f"{task}.hdf5", out=r / name, steps=p.policy_steps, shift_actions=k,
-                                         backbone=p.policy_backbone, precision=p.policy_precision, **common)
+                                         backbone=p.policy_backbone, precision=p.policy_precision, **close_q, **common)
+                again = C.CalibratePolicyConfig(run=pc.out, data=pc.data, gripper_quantile=pc.gripper_quantile,
+                                                release_quantile=pc.release_quantile)
                 self.stage(f"train {name}", pc.out / "model.safetensors", pc, lambda pc=pc: policy.run(pc),
-                           (f"collect {task}",))
+                           (f"collect {task}",),
+                           (("gripper_quantile", "release_quantile"), lambda c=again: policy.recalibrate(c)))
             members = []
             for k in range(p.density_seeds):
                 name = f"density-{task}" + (f"-seed{k}" if k else "")
                 dc = C.TrainDensityConfig(data=d / f"{task}.hdf5", encoder=r / "encoder", out=r / name,
-                                          steps=p.density_steps, **{**common, "seed": s + k})
+                                          steps=p.density_steps, **eps_q, **{**common, "seed": s + k})
+                again_d = C.CalibrateDensityConfig(run=dc.out, data=dc.data, encoder=dc.encoder,
+                                                   quantile=dc.calibration_quantile)
                 self.stage(f"train {name}", dc.out / "model.safetensors", dc, lambda dc=dc: density.run(dc),
-                           (f"collect {task}", "train encoder"))
+                           (f"collect {task}", "train encoder"),
+                           (("calibration_quantile",), lambda c=again_d: density.recalibrate(c)))
                 members.append(name)
             if len(members) > 1:
                 ec = C.EnsembleDensityConfig(members=tuple(r / m for m in members), data=d / f"{task}.hdf5",
                                              encoder=r / "encoder", out=self.density_run(task), keep=p.density_keep,
-                                             overwrite=True)
+                                             overwrite=True, **eps_q)
                 self.stage(self.density_stage(task), ec.out / "model.safetensors", ec,
                            lambda ec=ec: density.run_ensemble(ec), tuple(f"train {m}" for m in members))
 
@@ -271,14 +307,17 @@ class Pipeline:
         for task, row, method, cond in self.cells():
             rec = self.p.videos if (cond == "perturbed" and method in ("BC", "BC+R")) else 0  # the videos' two rows
             ec = self.eval_cfg(task, row, method, cond, record=rec)
-            deps = ("train encoder", self.density_stage(task),
-                    f"train bc-{task}" + ("-shift1" if row.startswith("shifted") else ""), f"collect {task}")
+            bc = f"train bc-{task}" + ("-shift1" if row.startswith("shifted") else "")
+            # What each row's rollouts read: BC alone never runs the encoder or the density, so it is not
+            # re-evaluated when only they change (a new eps, say); the demonstrator reads none of the runs.
+            deps = {"expert": (), "BC": (bc, f"collect {task}")}.get(
+                method, ("train encoder", self.density_stage(task), bc, f"collect {task}"))
             holder: dict[str, Any] = {}
 
             def go(ec=ec, holder=holder, task=task):
                 holder["summary"], holder["records"] = evaluate(ec, manifolds[task], pool)
 
-            self.stage(f"eval {task} {row} {method}", ec.out, ec, go, deps if method != "expert" else ())
+            self.stage(f"eval {task} {row} {method}", ec.out, ec, go, deps)
             results[(task, row, method)] = json.loads(ec.out.read_text())
             if "records" in holder:
                 self.recorded[(task, row, method)] = [r for r in holder["records"] if "frames" in r]

@@ -298,6 +298,34 @@ def write_calibration(out: Path, kind: str, calib: dict[str, Any]) -> None:
     write_json(Path(out) / "config.json", run_cfg)
 
 
+def recalibrate_run(run: Path, kind: str, data: Path | None, updates: dict[str, Any],
+                    compute: Callable[[Split], dict[str, Any]]) -> dict[str, Any]:
+    """Recompute the ``calibration`` of a trained run on its data's held-out episodes, without retraining.
+
+    Calibration reads the kept checkpoint after training and never feeds back into it, so a
+    run retrained with other quantiles has the same weights (measured: byte-identical) and
+    the values computed here. ``updates`` (the quantiles) replace those of the run's stored
+    training config, so that config.json still says how its calibration was made.
+    """
+    run_cfg = read_run_config(run, kind)
+    trained = run_cfg.get("train", {})
+    data = Path(data) if data is not None else Path(trained.get("data", ""))
+    if not data.is_file():
+        raise RunError(f"{run}: the demonstrations it was trained on ({data}) are not there; "
+                       "pass --data with that dataset")
+    with open_dataset(data) as ds:
+        for key, have in (("task", ds.task), ("image_size", ds.image_shape[0])):
+            if trained.get(key) not in (None, have):
+                raise ValueError(f"{data}: holds {key} {have!r}, but {run} was trained on {key} {trained[key]!r}; "
+                                 "pass --data with the dataset it was trained on")
+        split = Split(FlatEpisodes.load(ds, ds.train), FlatEpisodes.load(ds, ds.valid), ds.image_shape[0], ds.task)
+    calib = compute(split)
+    run_cfg["train"] = {**trained, **updates}
+    run_cfg["calibration"] = calib
+    write_json(Path(run) / "config.json", run_cfg)
+    return calib
+
+
 def cosine_lr(lr: float, step: int, steps: int, final_fraction: float = 0.1) -> float:
     """Cosine decay from ``lr`` to ``final_fraction * lr`` over the run (a function of the step, so resumable)."""
     c = 0.5 * (1 + np.cos(np.pi * min(step, steps) / steps))

@@ -15,14 +15,15 @@ from typing import Any
 import numpy as np
 import torch
 
-from b2m.config import EnsembleDensityConfig, TrainDensityConfig, to_json_dict
+from b2m.config import CalibrateDensityConfig, EnsembleDensityConfig, TrainDensityConfig, to_json_dict
 from b2m.data import Dataset, open_dataset
 from b2m.data.arrays import FlatEpisodes
 from b2m.models.checkpoint import RunError, load_model, read_run_config, save_model, write_json
 from b2m.models.density import (DensityConfig, DensityEnsemble, DensityEnsembleConfig, DensityNet, density_loss,
                                 gripper_context)
 from b2m.recovery.policy import file_digest
-from b2m.train.common import Loop, fit, prepare_run_dir, require_demos, set_threads, start_run, write_calibration
+from b2m.train.common import (Loop, fit, prepare_run_dir, recalibrate_run, require_demos, set_threads, start_run,
+                              write_calibration)
 from b2m.train.encoder import encode_all
 
 
@@ -112,9 +113,36 @@ def run(cfg: TrainDensityConfig) -> dict[str, Any]:
     best, _ = load_model(cfg.out, "density")
     calib.update(calibrate(best, valid, z_valid, train, cfg.calibration_quantile))
     write_calibration(cfg.out, "density", calib)
-    print(f"density: best valid NLL {metrics['best_valid']:.3f} at step {metrics['best_step']}; "
-          f"eps = {calib['eps_log']:.3f} (q = {cfg.calibration_quantile}), eta = {calib['eta'] * 100:.2f} cm/step")
+    print(f"density: best valid NLL {metrics['best_valid']:.3f} at step {metrics['best_step']}; {describe(calib)}")
     return {**metrics, "calibration": calib}
+
+
+def describe(calib: dict[str, Any]) -> str:
+    return f"eps = {calib['eps_log']:.3f} (q = {calib['quantile']}), eta = {calib['eta'] * 100:.2f} cm/step"
+
+
+def recalibrate(cfg: CalibrateDensityConfig) -> dict[str, Any]:
+    """``b2m calibrate density``: eps of a trained density (or ensemble) run at another quantile, as training computes it."""
+    set_threads()
+    net, run_cfg = load_model(cfg.run, "density")
+    trained = run_cfg.get("train", {})
+    made_by = EnsembleDensityConfig if isinstance(net, DensityEnsemble) else TrainDensityConfig
+    q = cfg.quantile if cfg.quantile is not None else made_by.calibration_quantile
+    enc_path = Path(cfg.encoder) if cfg.encoder is not None else Path(trained.get("encoder", ""))
+    if cfg.encoder is None and not (enc_path / "config.json").exists() and run_cfg.get("encoder_run"):
+        enc_path = Path(run_cfg["encoder_run"])  # the absolute path, for a run calibrated from another directory
+    encoder, _ = load_model(enc_path, "encoder")
+    if run_cfg.get("encoder_digest") not in (None, file_digest(enc_path / "model.safetensors")):
+        raise RunError(f"{cfg.run}: was fitted to the latents of another encoder than {enc_path} "
+                       f"(it names {run_cfg.get('encoder_run')}); pass that encoder with --encoder")
+
+    @torch.no_grad()
+    def compute(split) -> dict[str, Any]:
+        return calibrate(net, split.valid, encode_all(encoder, split.valid), split.train, q)
+
+    calib = recalibrate_run(cfg.run, "density", cfg.data, {"calibration_quantile": q}, compute)
+    print(f"{cfg.run}: {describe(calib)}")
+    return calib
 
 
 def weak_members(runs, member_nll: list[float], gap: float = 0.5) -> list[str]:
@@ -179,7 +207,7 @@ def run_ensemble(cfg: EnsembleDensityConfig) -> dict[str, Any]:
     write_json(Path(cfg.out) / "metrics.json", {"valid_nll": nll, "member_valid_nll": member_nll,
                                                 "members": [str(r) for r in runs]})
     print(f"density ensemble of {len(members)}: valid NLL {nll:.3f} (members {', '.join(f'{v:.3f}' for v in member_nll)}); "
-          f"eps = {calib['eps_log']:.3f} (q = {cfg.calibration_quantile})")
+          f"{describe(calib)}")
     for line in weak_members(runs, member_nll):
         print(line, file=sys.stderr)
     return {"valid_nll": nll, "member_valid_nll": member_nll, "calibration": calib}

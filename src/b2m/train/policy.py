@@ -7,11 +7,12 @@ from typing import Any
 import numpy as np
 import torch
 
-from b2m.config import TrainPolicyConfig, to_json_dict
+from b2m.config import CalibratePolicyConfig, TrainPolicyConfig, to_json_dict
 from b2m.data.arrays import FlatEpisodes
 from b2m.models.checkpoint import load_model
 from b2m.models.policy import BCPolicy, PolicyConfig, bc_loss
-from b2m.train.common import Loop, fit, random_shift, require_demos, start_run, write_calibration
+from b2m.train.common import (Loop, Split, fit, random_shift, recalibrate_run, require_demos, set_threads, start_run,
+                              write_calibration)
 
 
 def shifted_pairs(eps: FlatEpisodes, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -66,10 +67,28 @@ def run(cfg: TrainPolicyConfig) -> dict[str, Any]:
     calib = calibrate_gripper(best, valid, vi, va, cfg.gripper_quantile, cfg.release_quantile)  # type: ignore[arg-type]
     write_calibration(cfg.out, "policy", calib)
     print(f"policy: best valid loss {metrics['best_valid']:.4f} at step {metrics['best_step']} "
-          f"({metrics['train_time_s']:.0f} s); close threshold {calib['gripper_threshold']:.3f} "
-          f"from {calib['close_moments']} held-out close moments, release threshold {calib['release_threshold']:.3f} "
-          f"from {calib['carry_frames']} carrying frames")
+          f"({metrics['train_time_s']:.0f} s); {describe(calib)}")
     return {**metrics, "calibration": calib}
+
+
+def describe(calib: dict[str, Any]) -> str:
+    return (f"close threshold {calib['gripper_threshold']:.3f} from {calib['close_moments']} held-out close moments, "
+            f"release threshold {calib['release_threshold']:.3f} from {calib['carry_frames']} carrying frames")
+
+
+def recalibrate(cfg: CalibratePolicyConfig) -> dict[str, Any]:
+    """``b2m calibrate policy``: the gripper thresholds of a trained run at other quantiles, as training computes them."""
+    set_threads()
+    model, run_cfg = load_model(cfg.run, "policy")
+
+    def compute(split: Split) -> dict[str, Any]:
+        vi, va = shifted_pairs(split.valid, int(run_cfg.get("train", {}).get("shift_actions", 0)))
+        return calibrate_gripper(model, split.valid, vi, va, cfg.gripper_quantile, cfg.release_quantile)  # type: ignore[arg-type]
+
+    calib = recalibrate_run(cfg.run, "policy", cfg.data, {"gripper_quantile": cfg.gripper_quantile,
+                                                          "release_quantile": cfg.release_quantile}, compute)
+    print(f"{cfg.run}: {describe(calib)}")
+    return calib
 
 
 @torch.no_grad()
