@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +18,7 @@ import torch
 import b2m
 from b2m.data import open_dataset
 from b2m.envs import make_env
+from b2m.models.common import as_image_batch
 from b2m.evaluate.latency import act_latency
 from b2m.evaluate.offmanifold import ood_auroc, recovery_alone
 from b2m.models.checkpoint import write_json
@@ -53,10 +55,56 @@ def main() -> None:
     free = RecoveryWrapper(lambda obs: np.zeros(4, np.float32), aug.core)
     r["latency"] = act_latency({"bc": bc, "bc_recovery": aug, "recovery_on_a_free_policy": free}, obs)
     r["latency"]["ratio_median"] = r["latency"]["bc_recovery"]["median_ms"] / r["latency"]["bc"]["median_ms"]
+    r["latency"]["pieces_median_ms"] = pieces(aug, obs)
     out = a.out or Path(f"benchmarks/results/method-{a.task}" + ("-latency" if a.latency_only else "") + ".json")
     out.parent.mkdir(parents=True, exist_ok=True)
     write_json(out, r)
     print(json.dumps(r, indent=2))
+
+
+def pieces(aug, obs, n: int = 400) -> dict[str, float]:
+    """Median ms of each part of one BC+R act(): where the cost over BC goes, and the MACs behind the two CNNs."""
+    core = aug.core
+    x = as_image_batch(obs["image"], aug.bc.cfg.image_size)
+    g = torch.as_tensor(np.asarray(obs["gripper"], np.float32)).view(1, 1)
+    with torch.no_grad():
+        z = core.encoder(x)[0]
+    mix = core.mixture(0)
+    no_grad = torch.no_grad()(lambda f: f())  # the forwards as act() runs them; the gradient needs autograd
+    parts = {"bc_forward": lambda: no_grad(lambda: aug.bc(x, g)), "encoder_forward": lambda: no_grad(lambda: core.encoder(x)),
+             "grad_log_rho": lambda: core.recovery(core.density, mix, z), "act_total": lambda: aug.act(obs)}
+    out = {}
+    for name, f in parts.items():
+        for _ in range(20):
+            f()
+        ms = []
+        for _ in range(n):
+            t = time.perf_counter()
+            f()
+            ms.append((time.perf_counter() - t) * 1000)
+        out[name] = float(np.median(ms))
+    out["rest"] = out["act_total"] - out["bc_forward"] - out["encoder_forward"] - out["grad_log_rho"]
+    out["bc_mmacs"], out["encoder_mmacs"] = conv_macs(aug.bc, x) / 1e6, conv_macs(core.encoder, x) / 1e6
+    return out
+
+
+def conv_macs(model: torch.nn.Module, x: torch.Tensor) -> float:
+    """Multiply-adds of the model's Conv2d and Linear layers on ``x``, counted from their output shapes."""
+    total = 0.0
+
+    def hook(m, _inp, out):
+        nonlocal total
+        if isinstance(m, torch.nn.Conv2d):
+            total += out.numel() * m.in_channels // m.groups * m.kernel_size[0] * m.kernel_size[1]
+        else:
+            total += out.numel() * m.in_features
+
+    hs = [m.register_forward_hook(hook) for m in model.modules() if isinstance(m, (torch.nn.Conv2d, torch.nn.Linear))]
+    with torch.no_grad():
+        model(x) if not hasattr(model, "to_action") else model(x, torch.zeros(1, 1))
+    for h in hs:
+        h.remove()
+    return total
 
 
 def accuracy(r: dict, aug, a: argparse.Namespace) -> None:

@@ -176,6 +176,9 @@ def test_zero_gradient_gives_zero_action():
     mix = make_mixture(torch.zeros(1, 1, 3), torch.ones(1, 1, 3), torch.zeros(1, 1))
     step, _, degenerate = RecoveryPolicy(RecoveryConfig(eta=0.01))(_ToyNet(), mix, torch.zeros(3))
     assert degenerate and np.all(step == 0)
+    # A NaN latent (a broken frame, say) is flagged the same way; it never raises mid-episode or yields a NaN step.
+    step, lp, degenerate = RecoveryPolicy(RecoveryConfig(eta=0.01))(_ToyNet(), mix, torch.full((3,), float("nan")))
+    assert degenerate and np.all(step == 0) and np.isnan(lp)
 
 
 def test_gripper_command_is_thresholded_probability():

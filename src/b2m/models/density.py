@@ -143,9 +143,14 @@ class DensityNet(nn.Module):
 
 
 def make_mixture(means: torch.Tensor, var: torch.Tensor, logits: torch.Tensor) -> D.MixtureSameFamily:
-    """Diagonal-Gaussian mixture: means, var (B, N, d), logits (B, N)."""
-    comp = D.Independent(D.Normal(means, var.sqrt()), 1)
-    return D.MixtureSameFamily(D.Categorical(logits=logits), comp)
+    """Diagonal-Gaussian mixture: means, var (B, N, d), logits (B, N).
+
+    Without torch's argument validation: var is floored, so the parameters are valid by
+    construction, and a NaN latent must reach the recovery's NaN check (a zero action and a
+    flag) rather than raise mid-episode. The checks also cost 0.11 of act()'s 0.72 ms gradient.
+    """
+    comp = D.Independent(D.Normal(means, var.sqrt(), validate_args=False), 1, validate_args=False)
+    return D.MixtureSameFamily(D.Categorical(logits=logits, validate_args=False), comp, validate_args=False)
 
 
 def density_loss(net: DensityNet, o0: torch.Tensor, g: torch.Tensor, z: torch.Tensor,
@@ -155,8 +160,6 @@ def density_loss(net: DensityNet, o0: torch.Tensor, g: torch.Tensor, z: torch.Te
     nll = -net.log_prob(mix, z).mean()
     rec = F.mse_loss(recon, o0) if recon is not None else torch.zeros(())
     return nll + recon_weight * rec, {"nll": nll.item(), "recon": rec.item()}
-
-
 
 
 @dataclass(frozen=True)
