@@ -136,7 +136,8 @@ class Pipeline:
         if (not self.cfg.force and output.exists() and recalibrate is not None
                 and self.made_by_recalibratable(output.parent, cfg, deps, done.get("hash"), recalibrate[0])):
             step, action = recalibrate[1], "recal"
-        marker.unlink(missing_ok=True)
+        else:  # kept while recalibrating: an interrupted recalibration (config.json is written atomically) redoes itself
+            marker.unlink(missing_ok=True)
         t = time.perf_counter()
         self.log(f"{'[' + action + ']':<9}{name} ({h}) seed={self.cfg.seed}" + ("; only its calibration quantiles changed, "
                                                                    "the trained weights are kept" if step is not fn else ""))
