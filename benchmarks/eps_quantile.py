@@ -1,6 +1,8 @@
 """The gate's eps against success: the quantile of held-out log rho that calibrates it, on every BC+R cell.
 
     python benchmarks/eps_quantile.py --results results --seeds 3 4 --quantiles 0.05 0.02 0.01 0.005
+    python benchmarks/eps_quantile.py --results results-ensemble --density-suffix=-ensemble --blend tangent \
+        --seeds 3 4 5 6 --quantiles 0.05 0.02     # the paper-ensemble preset's BC+R
 
 `b2m train density` sets the gate's offset eps at the ``--calibration-quantile`` (default
 0.02; 0.05 until 2026-12-14, chosen with this script) of log rho over the held-out demonstrations' latents. For each quantile this recomputes
@@ -72,14 +74,17 @@ def main() -> None:
     p.add_argument("--cells", nargs="+", default=list(CELLS), choices=list(CELLS))
     p.add_argument("--blend", default="linear", choices=("linear", "tangent"))
     p.add_argument("--gate-persist", type=int, default=1)
+    p.add_argument("--density-suffix", default="", help="appended to the density runs' names: '-ensemble' for a "
+                   "`--preset paper-ensemble` folder, whose BC+R uses density-<task>-ensemble")
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--out", type=Path, default=None, help="default: benchmarks/results/eps-quantile[-<variant>]")
     a = p.parse_args()
-    variant = ("" if a.blend == "linear" else f"-{a.blend}") + ("" if a.gate_persist == 1 else f"-persist{a.gate_persist}")
+    variant = (("" if a.blend == "linear" else f"-{a.blend}") + ("" if a.gate_persist == 1 else f"-persist{a.gate_persist}")
+               + a.density_suffix)
     out = a.out or Path(f"benchmarks/results/eps-quantile{variant}")
     runs, out_dir = a.results / "runs", a.results / "eps-quantile"
-    densities = sorted({CELLS[c][2] for c in a.cells})
+    densities = sorted({CELLS[c][2] + a.density_suffix for c in a.cells})
     eps = {d: eps_at(runs / d, a.quantiles) for d in densities}
     for d in densities:
         stored = read_run_config(runs / d, "density")["calibration"]
@@ -90,6 +95,7 @@ def main() -> None:
 
     def cell(name: str, q: float | None) -> None:
         task, policy, density, condition, metric = CELLS[name]
+        density += a.density_suffix
         k = n = 0
         for s in a.seeds:
             kw = {} if q is None else {"encoder": runs / "encoder", "density": runs / density, "eps": eps[density][q],

@@ -415,6 +415,10 @@ def test_density_ensemble_command(runs, tiny_demos, tiny_push, tmp_path, capsys)
     cfg = json.loads((ens / "config.json").read_text())
     assert cfg["kind"] == "density" and cfg["arch"] == "density-ensemble" and cfg["model"]["members"] == 2
     assert np.isfinite(cfg["calibration"]["eps_log"]) and (ens / "metrics.json").stat().st_size > 0
+    # Recalibrated at `b2m ensemble`'s own quantile (the default for an ensemble run), it comes out as written.
+    written = (ens / "config.json").read_text()
+    assert main(["calibrate", "density", str(ens), "--encoder", str(enc), "--data", str(tiny_demos)]) == 0
+    assert json.loads((ens / "config.json").read_text()) == json.loads(written)
     policy = b2m.load_policy(bc, encoder=enc, density=ens)  # an ensemble run is a density run
     env = make_env("pick-and-drop")
     obs, _ = env.reset(seed=0)
