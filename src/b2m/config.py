@@ -360,8 +360,10 @@ class EnsembleDensityConfig:
     Train more seeds than you keep: a seed whose MDN never learned to read o_0 blurs the average (docs/results.md,
     "Choosing the members")."""
     calibration_quantile: float = 0.05
-    """eps is calibrated as this quantile of the ensemble's log rho over held-out demonstration latents (0.05: the
-    single density's default moved to 0.02 on 2026-12-14; the ensemble was not measured again, so it keeps 0.05)."""
+    """eps is calibrated as this quantile of the ensemble's log rho over held-out demonstration latents. 0.05, not the
+    single density's 0.02: with the tangent blend on evaluation seeds 3-6 (disjoint from the tables'), the best 3 of 5
+    seeds summed 244.8 points over the five BC+R cells at 0.05 against 232.2 at 0.02, perturbed drop 39.2% against
+    31.5% (nominal 89.5% against 93.0%) (benchmarks/eps_quantile.py --density-suffix=-ensemble; docs/results.md)."""
     overwrite: bool = False
     """Replace an existing run in `out`."""
 
