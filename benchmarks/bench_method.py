@@ -67,11 +67,17 @@ def pieces(aug, obs, n: int = 400) -> dict[str, float]:
     core = aug.core
     x = as_image_batch(obs["image"], aug.bc.cfg.image_size)
     g = torch.as_tensor(np.asarray(obs["gripper"], np.float32)).view(1, 1)
-    with torch.no_grad():
-        z = core.encoder(x)[0]
-    mix = core.mixture(0)
-    no_grad = torch.no_grad()(lambda f: f())  # the forwards as act() runs them; the gradient needs autograd
-    parts = {"bc_forward": lambda: no_grad(lambda: aug.bc(x, g)), "encoder_forward": lambda: no_grad(lambda: core.encoder(x)),
+
+    @torch.no_grad()  # the forwards as act() runs them; the gradient below needs autograd
+    def bc_forward():
+        return aug.bc(x, g)
+
+    @torch.no_grad()
+    def encoder_forward():
+        return core.encoder(x)
+
+    z, mix = encoder_forward()[0], core.mixture(0)
+    parts = {"bc_forward": bc_forward, "encoder_forward": encoder_forward,
              "grad_log_rho": lambda: core.recovery(core.density, mix, z), "act_total": lambda: aug.act(obs)}
     out = {}
     for name, f in parts.items():
@@ -84,12 +90,13 @@ def pieces(aug, obs, n: int = 400) -> dict[str, float]:
             ms.append((time.perf_counter() - t) * 1000)
         out[name] = float(np.median(ms))
     out["rest"] = out["act_total"] - out["bc_forward"] - out["encoder_forward"] - out["grad_log_rho"]
-    out["bc_mmacs"], out["encoder_mmacs"] = conv_macs(aug.bc, x) / 1e6, conv_macs(core.encoder, x) / 1e6
+    out["bc_mmacs"] = multiply_adds(aug.bc, bc_forward) / 1e6
+    out["encoder_mmacs"] = multiply_adds(core.encoder, encoder_forward) / 1e6
     return out
 
 
-def conv_macs(model: torch.nn.Module, x: torch.Tensor) -> float:
-    """Multiply-adds of the model's Conv2d and Linear layers on ``x``, counted from their output shapes."""
+def multiply_adds(model: torch.nn.Module, forward) -> float:
+    """Multiply-adds of ``model``'s Conv2d and Linear layers in one call of ``forward``, from their output shapes."""
     total = 0.0
 
     def hook(m, _inp, out):
@@ -99,10 +106,9 @@ def conv_macs(model: torch.nn.Module, x: torch.Tensor) -> float:
         else:
             total += out.numel() * m.in_features
 
-    hs = [m.register_forward_hook(hook) for m in model.modules() if isinstance(m, (torch.nn.Conv2d, torch.nn.Linear))]
-    with torch.no_grad():
-        model(x) if not hasattr(model, "to_action") else model(x, torch.zeros(1, 1))
-    for h in hs:
+    hooks = [m.register_forward_hook(hook) for m in model.modules() if isinstance(m, (torch.nn.Conv2d, torch.nn.Linear))]
+    forward()
+    for h in hooks:
         h.remove()
     return total
 
