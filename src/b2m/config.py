@@ -407,8 +407,8 @@ class CalibrateDensityConfig:
     encoder: Path | None = None
     """The encoder it was fitted with (default: the run its config.json names; checked against the recorded digest)."""
     quantile: float | None = None
-    """eps is this quantile of held-out log rho. Default: that of the command that made the run (`b2m train density
-    --calibration-quantile`, or `b2m ensemble`'s)."""
+    """eps is this quantile of held-out log rho. Default: the default of the command that made the run (`b2m train
+    density`'s 0.02, `b2m ensemble`'s 0.05), whatever quantile the run was trained with."""
 
     def __post_init__(self) -> None:
         if self.quantile is not None and not 0 < self.quantile < 1:
