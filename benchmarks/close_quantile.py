@@ -3,7 +3,8 @@
     python benchmarks/close_quantile.py --results results --seeds 3 4 \
         --policies bc-pick-and-drop bc-pick-and-drop-seed1 bc-pick-and-drop-shift1 --quantiles 0.25 0.1 0.05
 
-`b2m train policy` places BC's close threshold at the ``--gripper-quantile`` (default 0.25) of
+`b2m train policy` places BC's close threshold at the ``--gripper-quantile`` (default 0.1; 0.25 until 2026-12-14,
+moved on this script's measurements; `b2m calibrate policy` recomputes it for a trained run) of
 p(close) over the held-out demonstrations' close moments. For each BC run under
 <results>/runs and each quantile, this computes that threshold with the same function
 (`b2m.train.policy.calibrate_gripper`, on the run's own valid episodes and action shift),

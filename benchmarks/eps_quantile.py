@@ -5,7 +5,7 @@
         --seeds 3 4 5 6 --quantiles 0.05 0.02     # the paper-ensemble preset's BC+R
 
 `b2m train density` sets the gate's offset eps at the ``--calibration-quantile`` (default
-0.02; 0.05 until 2026-12-14, chosen with this script) of log rho over the held-out demonstrations' latents. For each quantile this recomputes
+0.02; 0.05 until 2026-12-14, chosen with this script; `b2m calibrate density` recomputes it for a trained run) of log rho over the held-out demonstrations' latents. For each quantile this recomputes
 eps with the training code's own function (`b2m.train.density.calibrate`, on the run's
 valid episodes and its encoder's latents), then evaluates BC+R with it (`--eps`) on the
 reproduced tables' BC+R cells: pick-and-drop with the BC and with the shifted-action BC, each
