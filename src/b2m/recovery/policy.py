@@ -374,15 +374,21 @@ def load_recovery(encoder: str | Path, density: str | Path, recovery: RecoveryCo
     """The :class:`Recovery` of an encoder run and a density run trained on its latents."""
     enc, _ = load_model(encoder, "encoder")
     dens, dcfg = load_model(density, "density")
-    want = dcfg.get("encoder_digest")
-    if want and want != file_digest(Path(encoder) / "model.safetensors"):
-        raise RunError(f"{density} was trained on the latents of another encoder than {encoder} "
-                       f"(it names {dcfg.get('encoder_run')}); pass that encoder, or retrain the density")
+    require_fitted_to(encoder, density, dcfg)
     return Recovery(enc, dens, recovery, gate, dcfg.get("calibration"))  # type: ignore[arg-type]
 
 
 def file_digest(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+
+
+def require_fitted_to(encoder: str | Path, density: str | Path, density_cfg: dict[str, Any],
+                      digest: str | None = None) -> None:
+    """Refuse a density run whose recorded encoder digest is not that of ``encoder`` (``digest``, if computed)."""
+    want = density_cfg.get("encoder_digest")
+    if want and want != (digest or file_digest(Path(encoder) / "model.safetensors")):
+        raise RunError(f"{density}: was fitted to the latents of another encoder than {encoder} "
+                       f"(it names {density_cfg.get('encoder_run')}); pass that encoder, or retrain the density")
 
 
 def load_policy(run_dir: str | Path, encoder: str | Path | None = None, density: str | Path | None = None,

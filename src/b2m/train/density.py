@@ -21,7 +21,7 @@ from b2m.data.arrays import FlatEpisodes
 from b2m.models.checkpoint import RunError, load_model, read_run_config, save_model, write_json
 from b2m.models.density import (DensityConfig, DensityEnsemble, DensityEnsembleConfig, DensityNet, density_loss,
                                 gripper_context)
-from b2m.recovery.policy import file_digest
+from b2m.recovery.policy import file_digest, require_fitted_to
 from b2m.train.common import (Loop, fit, prepare_run_dir, recalibrate_run, require_demos, set_threads, start_run,
                               write_calibration)
 from b2m.train.encoder import encode_all
@@ -132,9 +132,7 @@ def recalibrate(cfg: CalibrateDensityConfig) -> dict[str, Any]:
     if cfg.encoder is None and not (enc_path / "config.json").exists() and run_cfg.get("encoder_run"):
         enc_path = Path(run_cfg["encoder_run"])  # the absolute path, for a run calibrated from another directory
     encoder, _ = load_model(enc_path, "encoder")
-    if run_cfg.get("encoder_digest") not in (None, file_digest(enc_path / "model.safetensors")):
-        raise RunError(f"{cfg.run}: was fitted to the latents of another encoder than {enc_path} "
-                       f"(it names {run_cfg.get('encoder_run')}); pass that encoder with --encoder")
+    require_fitted_to(enc_path, cfg.run, run_cfg)
 
     @torch.no_grad()
     def compute(split) -> dict[str, Any]:
@@ -167,9 +165,7 @@ def run_ensemble(cfg: EnsembleDensityConfig) -> dict[str, Any]:
         net, mcfg = load_model(run, "density")
         if isinstance(net, DensityEnsemble):
             raise ValueError(f"{run}: is already an ensemble; list its members instead")
-        if mcfg.get("encoder_digest") not in (None, digest):
-            raise RunError(f"{run}: was fitted to the latents of another encoder than {cfg.encoder} "
-                           f"(it names {mcfg.get('encoder_run')}); pass that encoder, or retrain it")
+        require_fitted_to(cfg.encoder, run, mcfg, digest)
         members.append(net)
         model_cfgs.append(asdict(net.cfg))  # with defaults filled in for runs older than a field
         tasks.append(mcfg.get("train", {}).get("task"))
