@@ -126,6 +126,79 @@ def test_a_stage_that_differs_only_in_calibration_is_recalibrated_not_retrained(
     assert calls == ["train", "recal"]
     stage(replace(first, calibration_quantile=0.02, steps=10))  # a field that changes the weights: retrained
     assert calls == ["train", "recal", "train"]
-    # Judged against what the run folder says trained it: a run from before the field exists is retrained.
+    # Judged by the fields the marker records, else by what the run folder says trained it: a run from before the
+    # field exists is retrained.
     (run / "config.json").write_text(json.dumps({"train": {}}))
-    assert not pl.made_by_recalibratable(run, first, (), pl.stage_hash(first, ()), ("calibration_quantile",))
+    other, fields = replace(first, calibration_quantile=0.02), ("calibration_quantile",)
+    assert not pl.made_by_recalibratable(run, other, (), {"hash": pl.stage_hash(first, ())}, fields)
+    assert pl.made_by_recalibratable(run, other, (), {"hash": pl.stage_hash(first, ()),
+                                                      "calibration_fields": {"calibration_quantile": 0.05}}, fields)
+
+
+def test_a_stage_reruns_when_its_input_was_remade_and_refuses_an_output_changed_by_hand(tmp_path):
+    import pytest
+
+    from b2m import config as C
+    from b2m.evaluate.reproduce import Pipeline
+    from b2m.models.checkpoint import RunError
+
+    pl = Pipeline(C.ReproduceConfig(out=tmp_path / "r", preset="smoke"))
+    data, run = tmp_path / "r" / "data" / "d.hdf5", tmp_path / "r" / "runs" / "den"
+    calls: list[str] = []
+    content = {"data": b"episodes", "weights": b"w", "eps": 1.0}
+    up, down = C.CollectExploreConfig(out=data), C.TrainDensityConfig(out=run, calibration_quantile=0.05)
+
+    def collect():
+        data.write_bytes(content["data"])
+        calls.append("collect")
+
+    def train():
+        run.mkdir(parents=True, exist_ok=True)
+        (run / "model.safetensors").write_bytes(content["weights"])
+        (run / "config.json").write_text(json.dumps({"train": C.to_json_dict(down),
+                                                     "calibration": {"eps_log": content["eps"]}}))
+        calls.append("train")
+
+    def both():
+        pl.stage("collect d", data, up, collect)
+        pl.stage("train den", run / "model.safetensors", down, train, ("collect d",),
+                 (("calibration_quantile",), lambda: calls.append("recal")))
+
+    both()
+    both()
+    assert calls == ["collect", "train"]
+    # A marker from before digests is trusted, and gets them.
+    marker = run / "model.safetensors.stage.json"
+    old = json.loads(marker.read_text())
+    marker.write_text(json.dumps({k: old[k] for k in ("hash", "stage", "wall_s")}))
+    both()
+    assert calls == ["collect", "train"]
+    assert json.loads(marker.read_text()) == {k: v for k, v in old.items() if k != "calibration_fields"}
+    # The data remade with other contents (its marker gone, another CPU, ...): the run that read it is retrained,
+    # not recalibrated, although its config is unchanged.
+    (data.parent / "d.hdf5.stage.json").unlink()
+    content["data"] = b"other episodes"
+    both()
+    assert calls == ["collect", "train", "collect", "train"]
+    log = (tmp_path / "r" / "run.log").read_text()
+    assert re.search(r"\[run\]    train den \(\w+\) seed=0; the output of collect d changed since", log)
+    # An output changed by hand is neither overwritten nor reported: refused, with the way out.
+    data.write_bytes(b"edited")
+    with pytest.raises(RunError, match="its contents changed after `b2m reproduce` wrote it"):
+        both()
+    assert data.read_bytes() == b"edited"
+    data.write_bytes(b"other episodes")
+    # Its calibration alone changed by hand (`b2m calibrate density`): recomputable from the weights in seconds,
+    # so the stage recalibrates, and the weights stay.
+    cfg = json.loads((run / "config.json").read_text())
+    cfg["calibration"]["eps_log"] = 2.0
+    (run / "config.json").write_text(json.dumps(cfg))
+    both()
+    assert calls == ["collect", "train", "collect", "train", "recal"]
+    assert "its calibration was changed after this stage wrote it" in (tmp_path / "r" / "run.log").read_text()
+    both()
+    assert calls[-1] == "recal" and len(calls) == 5
+    # --force remakes it.
+    Pipeline(C.ReproduceConfig(out=tmp_path / "r", preset="smoke", force=True)).stage(
+        "collect d", data, up, collect)
+    assert calls[-1] == "collect"

@@ -4,6 +4,12 @@ Each stage (collect, train, eval) hashes its config together with the hashes of 
 it reads; a finished stage writes ``<output>.stage.json`` holding that hash and is skipped
 on a rerun unless ``--force``. A stage's outputs are written atomically, so an interrupted
 run resumes at the stage it was in.
+
+The marker also holds digests of what the stage wrote and of what it read. So a stage whose
+inputs were remade with other contents (an upstream run retrained on another CPU, say) runs
+again rather than report results of files that are gone, and an output replaced by hand
+(``b2m train ... --overwrite`` or ``b2m calibrate`` into the results folder) is refused
+rather than overwritten or silently reported.
 """
 
 from __future__ import annotations
@@ -20,7 +26,7 @@ import numpy as np
 
 import b2m
 from b2m import config as C
-from b2m.models.checkpoint import write_json
+from b2m.models.checkpoint import RunError, write_json
 
 PAPER = {  # Tables I and II of the paper (real robot, 20 trials each)
     ("pick-and-drop", "nominal"): {"BC": {"grasp": 0.25, "drop": 0.25}, "BC+R": {"grasp": 0.70, "drop": 0.55}},
@@ -98,6 +104,17 @@ HASH_NEUTRAL: dict[tuple[str, str], Any] = {("TrainEncoderConfig", "augment_shif
                                              ("EvalConfig", "perturbation.gripper"): "open"}
 
 
+def output_digest(output: Path) -> str:
+    """What later stages read of a stage's output: the file's bytes, and for a run's weights also the calibration
+    in the run's config.json (eps, BC's thresholds), which `b2m calibrate` rewrites without touching the weights.
+    ``"<file>"`` or ``"<file>:<calibration>"``."""
+    d = hashlib.sha256(output.read_bytes()).hexdigest()[:16]
+    if output.name == "model.safetensors":
+        cal = json.loads((output.parent / "config.json").read_text()).get("calibration")
+        d += ":" + hashlib.sha256(json.dumps(cal, sort_keys=True).encode()).hexdigest()[:16]
+    return d
+
+
 class Pipeline:
     def __init__(self, cfg: C.ReproduceConfig) -> None:
         self.cfg, self.p = cfg, PRESETS[cfg.preset]
@@ -107,6 +124,7 @@ class Pipeline:
             (self.out / d).mkdir(exist_ok=True)
         self.log_path = self.out / "run.log"
         self.hashes: dict[str, str] = {}
+        self.digests: dict[str, str] = {}  # per stage, output_digest of what it wrote
         self.stage_wall: dict[str, float] = {}  # seconds per stage, cached ones as they took when they ran
 
     def log(self, msg: str) -> None:
@@ -127,40 +145,81 @@ class Pipeline:
         h = self.stage_hash(cfg, deps)
         marker = output.with_name(output.name + ".stage.json")
         done = json.loads(marker.read_text()) if marker.exists() else {}
-        if not self.cfg.force and output.exists() and done.get("hash") == h:
+        inputs = {d: self.digests[d] for d in deps}
+        # upstream stages whose output is no longer what this one read (remade on another CPU, recalibrated, ...)
+        changed = [d for d, v in done.get("inputs", {}).items() if inputs.get(d, v) != v]
+        exists = not self.cfg.force and output.exists()
+        recalibrated_by_hand = exists and self.require_unchanged(name, output, done)
+        if exists and done.get("hash") == h and not changed and not recalibrated_by_hand:
             self.log(f"[cached] {name} ({h})")
             self.stage_wall[name] = float(done.get("wall_s", 0.0))
-            self.hashes[name] = h
+            self.hashes[name], self.digests[name] = h, output_digest(output)
+            if "output" not in done or "inputs" not in done:  # a marker from before digests: record them now
+                write_json(marker, {**done, "output": self.digests[name], "inputs": inputs})
             return h
+        why = ""
+        if exists and changed:
+            why = f"; the output of {', '.join(changed)} changed since this stage read it"
+        elif recalibrated_by_hand:
+            why = "; its calibration was changed after this stage wrote it"
         step, action = fn, "run"
-        if (not self.cfg.force and output.exists() and recalibrate is not None
-                and self.made_by_recalibratable(output.parent, cfg, deps, done.get("hash"), recalibrate[0])):
+        if (exists and recalibrate is not None and not changed
+                and self.made_by_recalibratable(output.parent, cfg, deps, done, recalibrate[0])):
             step, action = recalibrate[1], "recal"
-        else:  # kept while recalibrating: an interrupted recalibration (config.json is written atomically) redoes itself
+            why += "; only its calibration differs from this config's, the trained weights are kept"
+            # kept while recalibrating, so that an interrupted recalibration redoes itself (config.json is written
+            # atomically), but without the output's digest, which the recalibration is about to change
+            write_json(marker, {k: v for k, v in done.items() if k != "output"})
+        else:
             marker.unlink(missing_ok=True)
         t = time.perf_counter()
-        self.log(f"{'[' + action + ']':<9}{name} ({h}) seed={self.cfg.seed}" + ("; only its calibration quantiles changed, "
-                                                                   "the trained weights are kept" if step is not fn else ""))
+        self.log(f"{'[' + action + ']':<9}{name} ({h}) seed={self.cfg.seed}{why}")
         step()
         wall = time.perf_counter() - t
         # A recalibrated stage keeps its training's wall time, which the report sums as training time.
         self.stage_wall[name] = wall if step is fn else float(done.get("wall_s", 0.0))
-        write_json(marker, {"hash": h, "stage": name, "wall_s": self.stage_wall[name]})
+        self.hashes[name], self.digests[name] = h, output_digest(output)
+        made = {"hash": h, "stage": name, "wall_s": self.stage_wall[name], "output": self.digests[name], "inputs": inputs}
+        if recalibrate is not None:  # the calibration fields this hash was made with, for made_by_recalibratable
+            made["calibration_fields"] = {f: getattr(cfg, f) for f in recalibrate[0]}
+        write_json(marker, made)
         self.log(f"[done]   {name} in {wall:.1f} s")
-        self.hashes[name] = h
         return h
+
+    def require_unchanged(self, name: str, output: Path, done: dict[str, Any]) -> bool:
+        """Refuse to go on when ``output``'s contents are no longer what this stage wrote; say whether its calibration
+        alone changed (`b2m calibrate` by hand: recomputable in seconds from the weights, so it is redone, not refused).
+
+        For any other change, running the stage again would overwrite the file and skipping it would report
+        results that this pipeline did not make; which of the two the user wants only they can say. A marker
+        from before digests is trusted.
+        """
+        was = done.get("output")
+        if was is None or was == (now := output_digest(output)):
+            return False
+        if was.split(":")[0] == now.split(":")[0]:
+            return True
+        raise RunError(f"{output}: its contents changed after `b2m reproduce` wrote it (stage {name!r}; retrained or "
+                       f"edited by hand?). Move your file out of {self.out} to keep it, then delete "
+                       f"{output.with_name(output.name + '.stage.json')} to have this stage made again, or rerun "
+                       "with --force to remake every stage.")
 
     def stage_hash(self, cfg: Any, deps: tuple[str, ...]) -> str:
         body = json.dumps({"config": self.portable(cfg), "deps": [self.hashes[d] for d in deps],
                            "version": b2m.__version__}, sort_keys=True, default=str)
         return hashlib.sha256(body.encode()).hexdigest()[:16]
 
-    def made_by_recalibratable(self, run: Path, cfg: Any, deps: tuple[str, ...], made: str | None,
+    def made_by_recalibratable(self, run: Path, cfg: Any, deps: tuple[str, ...], done: dict[str, Any],
                                fields: tuple[str, ...]) -> bool:
-        """Whether the stage hash ``made`` is that of ``cfg`` with ``fields`` as the run folder's config.json has them."""
+        """Whether the marker ``done``'s hash is that of ``cfg`` with ``fields`` as they were when the stage ran.
+
+        The marker records them; an older marker is judged by the run folder's config.json.
+        """
+        if done.get("hash") == self.stage_hash(cfg, deps):  # made by cfg itself (its calibration since changed by hand)
+            return True
         try:
-            trained = json.loads((run / "config.json").read_text()).get("train", {})
-            return made is not None and made == self.stage_hash(replace(cfg, **{f: trained[f] for f in fields}), deps)
+            was = done.get("calibration_fields") or json.loads((run / "config.json").read_text()).get("train", {})
+            return "hash" in done and done["hash"] == self.stage_hash(replace(cfg, **{f: was[f] for f in fields}), deps)
         except (OSError, ValueError, KeyError, TypeError):  # no such run, or one from before those fields
             return False
 
