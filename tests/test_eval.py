@@ -218,6 +218,18 @@ def test_runs_of_another_task_are_refused(trained, tmp_path, capsys):
     assert not out.exists()
 
 
+def test_a_density_of_another_task_than_the_policy_is_refused(trained, tiny_push, tmp_path):
+    import b2m
+
+    enc, bc, _ = trained  # BC trained on pick-and-drop demonstrations
+    den = tmp_path / "den-push"
+    assert main(["train", "density", "--data", str(tiny_push), "--encoder", str(enc), "--out", str(den), "--steps",
+                 "2", "--eval-every", "2", "--batch-size", "8"]) == 0
+    with pytest.raises(ValueError, match="a policy trained on 'pick-and-drop' demonstrations, but .* is a density "
+                                         "of 'push' demonstrations"):
+        b2m.load_policy(bc, encoder=enc, density=den)
+
+
 def test_eval_config_errors():
     with pytest.raises(ValueError, match="exactly one of --policy RUN or --expert"):
         EvalConfig()

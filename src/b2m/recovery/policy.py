@@ -411,5 +411,9 @@ def load_policy(run_dir: str | Path, encoder: str | Path | None = None, density:
     if encoder is None:
         return BCAgent(bc, gripper_threshold, release_threshold)  # type: ignore[arg-type]
     core = load_recovery(encoder, density, recovery, gate)
+    tasks = (bcfg.get("train", {}).get("task"), read_run_config(density, "density").get("train", {}).get("task"))
+    if None not in tasks and tasks[0] != tasks[1]:  # the density must model the states of the demonstrations BC copies
+        raise RunError(f"{run_dir}: a policy trained on {tasks[0]!r} demonstrations, but {density} is a density "
+                       f"of {tasks[1]!r} demonstrations; pass the density trained on the policy's data")
     return AugmentedPolicy(bc, core.encoder, core.density, recovery, gate, core.calibration,  # type: ignore[arg-type]
                            gripper_threshold, release_threshold)
