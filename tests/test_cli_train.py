@@ -541,3 +541,32 @@ def test_calibrate_recomputes_thresholds_without_touching_the_weights(runs, tiny
     assert main(["calibrate", "policy", str(den)]) == 2
     assert "'density' run, but a 'policy' run" in capsys.readouterr().err
     assert (den / "config.json").read_text() == kept
+
+
+def test_resnet18_bc_loads_local_torchvision_weights_with_imagenet_inputs(tiny_demos, tmp_path, capsys):
+    from safetensors.torch import load_file, save_file
+
+    from b2m.models.policy import IMAGENET_MEAN, ResNet18
+
+    # torchvision's names (ours are kept for its weights), with an fc head that must be ignored
+    ref = {k: v.contiguous() for k, v in ResNet18().state_dict().items()}
+    save_file({**ref, "fc.weight": torch.zeros(1000, 512), "fc.bias": torch.zeros(1000)}, tmp_path / "r18.safetensors")
+    policy = b2m.models.policy.BCPolicy(b2m.models.policy.PolicyConfig(backbone="resnet18"))
+    policy.backbone.load_torchvision_weights(tmp_path / "r18.safetensors")
+    assert all(torch.equal(v, policy.backbone.state_dict()[k]) for k, v in ref.items())
+    out = tmp_path / "bc"
+    assert main(["train", "policy", "--data", str(tiny_demos), "--out", str(out), "--backbone", "resnet18",
+                 "--pretrained", str(tmp_path / "r18.safetensors"), "--steps", "2", "--eval-every", "2",
+                 "--batch-size", "4"]) == 0
+    buffers = load_file(out / "model.safetensors")
+    assert torch.allclose(buffers["img_mean"].flatten(), torch.tensor(IMAGENET_MEAN))
+    # a pickle is never opened, and another network's weights are named as such
+    (tmp_path / "r18.pth").write_bytes(b"not opened")
+    save_file({"conv1.weight": torch.zeros(1)}, tmp_path / "other.safetensors")
+    (tmp_path / "cut.safetensors").write_bytes((tmp_path / "r18.safetensors").read_bytes()[:5000])
+    for bad, msg in (("r18.pth", "must be a .safetensors file"), ("other.safetensors", "not a torchvision resnet18"),
+                     ("cut.safetensors", "not a readable safetensors file")):
+        assert main(["train", "policy", "--data", str(tiny_demos), "--out", str(tmp_path / f"bc-{bad}"), "--backbone",
+                     "resnet18", "--pretrained", str(tmp_path / bad), "--steps", "2"]) == 2
+        assert msg in capsys.readouterr().err
+        assert not (tmp_path / f"bc-{bad}").exists()  # refused before a run folder is made

@@ -212,7 +212,8 @@ class TrainPolicyConfig:
     backbone: str = "cnn"
     """'cnn' (small CNN, the default: see the README) or 'resnet18' (the paper's, from scratch)."""
     pretrained: Path | None = None
-    """Optional local torchvision resnet18 weights (.safetensors) for --backbone resnet18."""
+    """Optional local torchvision resnet18 weights (.safetensors) for --backbone resnet18; the image normaliser then
+    takes ImageNet's statistics, which those weights expect (the authors' too)."""
     shift_actions: int = 0
     """Pair each image with the action this many steps later (the paper's shifted-actions run: 1)."""
     use_gripper: bool = True

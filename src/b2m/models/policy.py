@@ -69,16 +69,35 @@ class ResNet18(nn.Module):
         return torch.flatten(F.adaptive_avg_pool2d(x, 1), 1)  # (B, 512)
 
     def load_torchvision_weights(self, path: str | Path) -> None:
-        """Load a local torchvision resnet18 state dict saved as .safetensors (fc.* is ignored)."""
-        from safetensors.torch import load_file
+        """Load a local torchvision resnet18 state dict saved as .safetensors (see :func:`read_torchvision_weights`)."""
+        self.load_state_dict(read_torchvision_weights(path))
 
-        path = Path(path)
-        if path.suffix != ".safetensors":
-            raise ValueError(f"{path}: weights must be a .safetensors file (b2m never unpickles .pth files)")
+
+def read_torchvision_weights(path: str | Path) -> dict[str, torch.Tensor]:
+    """A local torchvision resnet18 state dict saved as .safetensors, checked against :class:`ResNet18` (fc.* is
+    dropped). Never a pickle.
+
+    The weights expect ImageNet-normalised inputs: pair them with ``BCPolicy.set_normalizer(..., imagenet=True)``.
+    To make such a file where torchvision is installed: ``safetensors.torch.save_file(
+    torchvision.models.resnet18(weights="IMAGENET1K_V1").state_dict(), "resnet18.safetensors")``.
+    """
+    from safetensors import SafetensorError
+    from safetensors.torch import load_file
+
+    path = Path(path)
+    if path.suffix != ".safetensors":
+        raise ValueError(f"{path}: weights must be a .safetensors file (b2m never unpickles .pth files)")
+    try:
         state = {k: v for k, v in load_file(path).items() if not k.startswith("fc.")}
-        missing, unexpected = self.load_state_dict(state, strict=False)
-        if missing or unexpected:
-            raise ValueError(f"{path}: not a torchvision resnet18 state dict (missing {missing[:3]}, unexpected {unexpected[:3]})")
+    except (OSError, SafetensorError) as e:
+        raise ValueError(f"{path}: not a readable safetensors file ({e})") from None
+    want = ResNet18().state_dict()
+    missing, unexpected = sorted(set(want) - set(state)), sorted(set(state) - set(want))
+    shapes = [k for k in want.keys() & state.keys() if want[k].shape != state[k].shape]
+    if missing or unexpected or shapes:
+        raise ValueError(f"{path}: not a torchvision resnet18 state dict (missing {missing[:3]}, unexpected "
+                         f"{unexpected[:3]}, other shapes {shapes[:3]})")
+    return state
 
 
 class SmallCNN(nn.Module):
@@ -105,6 +124,7 @@ class SmallCNN(nn.Module):
 
 
 BACKBONES: dict[str, type[nn.Module]] = {"cnn": SmallCNN, "resnet18": ResNet18}
+IMAGENET_MEAN, IMAGENET_STD = (0.485, 0.456, 0.406), (0.229, 0.224, 0.225)  # RGB, of pixels in [0, 1]
 
 
 class BCPolicy(nn.Module):
@@ -123,10 +143,16 @@ class BCPolicy(nn.Module):
         self.register_buffer("img_mean", torch.full((1, 3, 1, 1), 0.5))
         self.register_buffer("img_std", torch.full((1, 3, 1, 1), 0.25))
 
-    def set_normalizer(self, actions_xyz: torch.Tensor, images: torch.Tensor | None = None) -> None:
+    def set_normalizer(self, actions_xyz: torch.Tensor, images: torch.Tensor | None = None,
+                       imagenet: bool = False) -> None:
+        """Fit the action normaliser, and the image one on ``images`` (N, 3, H, W) float, or take ImageNet's
+        statistics (``imagenet``: for ImageNet-pretrained weights, which the authors fed ImageNet-normalised frames)."""
         self.act_mean.copy_(actions_xyz.mean(0))
         self.act_std.copy_(actions_xyz.std(0).clamp_min(1e-4))
-        if images is not None:  # (N, 3, H, W) float
+        if imagenet:
+            self.img_mean.copy_(torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1))
+            self.img_std.copy_(torch.tensor(IMAGENET_STD).view(1, 3, 1, 1))
+        elif images is not None:
             self.img_mean.copy_(images.mean((0, 2, 3), keepdim=True))
             self.img_std.copy_(images.std((0, 2, 3), keepdim=True).clamp_min(1e-3))
 

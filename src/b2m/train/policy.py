@@ -10,7 +10,7 @@ import torch
 from b2m.config import CalibratePolicyConfig, TrainPolicyConfig, to_json_dict
 from b2m.data.arrays import FlatEpisodes
 from b2m.models.checkpoint import load_model
-from b2m.models.policy import BCPolicy, PolicyConfig, bc_loss
+from b2m.models.policy import BCPolicy, PolicyConfig, bc_loss, read_torchvision_weights
 from b2m.train.common import (Loop, Split, fit, random_shift, recalibrate_run, require_demos, set_threads, start_run,
                               write_calibration)
 
@@ -26,15 +26,17 @@ def shifted_pairs(eps: FlatEpisodes, k: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def run(cfg: TrainPolicyConfig) -> dict[str, Any]:
+    # checked before the run folder is made, so that a bad file leaves nothing behind
+    pretrained = None if cfg.pretrained is None else read_torchvision_weights(cfg.pretrained)
     split = start_run(cfg, lambda ds: require_demos(ds, "BC imitates"))
     train, valid, size, task = split.train, split.valid, split.image_size, split.task
     ti, ta = shifted_pairs(train, cfg.shift_actions)
     vi, va = shifted_pairs(valid, cfg.shift_actions)
     model = BCPolicy(PolicyConfig(image_size=size, backbone=cfg.backbone, use_gripper=cfg.use_gripper))
-    if cfg.pretrained is not None:
-        model.backbone.load_torchvision_weights(cfg.pretrained)
+    if pretrained is not None:
+        model.backbone.load_state_dict(pretrained)
     sample = train.to_float(np.linspace(0, len(train.images) - 1, min(512, len(train.images))).astype(int))
-    model.set_normalizer(train.actions[ta, :3], sample)
+    model.set_normalizer(train.actions[ta, :3], sample, imagenet=cfg.pretrained is not None)
     model = model.to(memory_format=torch.channels_last)
 
     def batch(rng: np.random.Generator):
