@@ -88,6 +88,21 @@ def test_eval_cli_each_condition(trained, tmp_path, condition):
         assert all(0 <= r["theta"] < math.pi / 2 for r in recs)
 
 
+def test_eval_record_writes_a_gif_per_recorded_episode(trained, tmp_path):
+    import imageio.v3 as iio
+
+    enc, bc, den = trained
+    out = tmp_path / "bcr.json"
+    assert main(["eval", "--task", "pick-and-drop", "--policy", str(bc), "--encoder", str(enc), "--density", str(den),
+                 "--condition", "perturbed", "--episodes", "3", "--record", "2", "--workers", "1", "--out", str(out)]) == 0
+    recs = [json.loads(line) for line in out.with_suffix(".jsonl").read_text().splitlines()]
+    gifs = sorted(tmp_path.glob("bcr-ep*.gif"))
+    assert [g.name for g in gifs] == [f"bcr-ep{r['episode']}.gif" for r in recs[:2]]
+    for g, r in zip(gifs, recs):
+        frames = iio.imread(g, index=None)
+        assert frames.shape[0] == r["length"] and frames.shape[1] > 3 * 64  # upscaled frame + the rho_bar strip
+
+
 def test_eval_expert_row(tmp_path):
     out = tmp_path / "expert.json"
     assert main(["eval", "--task", "push", "--expert", "--condition", "perturbed", "--episodes", "2",

@@ -561,7 +561,8 @@ class EvalConfig:
     solved_by: Path | None = None
     """An earlier eval JSON (e.g. nominal BC): also report rates over the seeds it solved."""
     record: int = 0
-    """Keep frames and traces of the first this many episodes (for videos and plots)."""
+    """Keep frames and traces of the first this many episodes: `b2m eval` writes a GIF of each beside --out
+    (<out>-ep<i>.gif, with rho_bar as a bar under each frame)."""
     max_episode_steps: int | None = None
     """Time limit override (default: the task's, 100 steps for pick-and-drop, 120 for push). For ablations:
     the reproduced tables always use the task's limit, perturbation steps included."""

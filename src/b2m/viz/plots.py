@@ -153,20 +153,32 @@ def _caption(frame: np.ndarray, text: str) -> np.ndarray:
     return np.asarray(im)
 
 
+def _episode_frame(ep: dict, t: int, label: str, scale: int, ended: bool = False) -> np.ndarray:
+    """Step ``t`` of a recorded episode, upscaled, captioned (who acts, the step, the push) over a rho_bar strip."""
+    rb = ep["trace"]["rho_bar"][t] if ep["trace"]["rho_bar"] else None
+    pushed = bool(ep["trace"].get("perturbed", [False] * (t + 1))[t])
+    text = f"{label}  t={t}" + ("  pushed" if pushed else "") + ("  (ended)" if ended else "")
+    frame = np.ascontiguousarray(ep["frames"][t]).repeat(scale, 0).repeat(scale, 1)
+    return _rho_bar_strip(_caption(frame, text), rb, 1)
+
+
+def episode_video(ep: dict, path: Path, label: str, scale: int = 3) -> Path:
+    """GIF of one recorded episode; the bar under each frame is rho_bar (green = 1; none for a policy without a
+    gate), and the last frame says whether the episode succeeded."""
+    T = len(ep["frames"])
+    out = [_episode_frame(ep, t, label, scale) for t in range(T)]
+    out[-1] = _caption(out[-1], f"{label}  t={T - 1}  " + ("success" if ep.get("success") else "failure"))
+    return write_gif(path, out, fps=10, upscale=1)
+
+
 def side_by_side_video(left: dict, right: dict, path: Path, scale: int = 3,
                        labels: tuple[str, str] = ("BC", "BC + recovery")) -> Path:
     """GIF: BC (left) and BC+recovery (right) on the same seed; the bar under each frame is rho_bar (green = 1)."""
     T = max(len(left["frames"]), len(right["frames"]))
     out = []
     for t in range(T):
-        row = []
-        for ep, label in zip((left, right), labels):
-            k = min(t, len(ep["frames"]) - 1)
-            rb = ep["trace"]["rho_bar"][k] if ep["trace"]["rho_bar"] else None
-            pushed = bool(ep["trace"].get("perturbed", [False] * (k + 1))[k])
-            text = f"{label}  t={k}" + ("  pushed" if pushed else "") + ("  (ended)" if t > k else "")
-            row.append(_rho_bar_strip(_caption(np.ascontiguousarray(ep["frames"][k]).repeat(scale, 0).repeat(scale, 1),
-                                               text), rb, 1))
+        row = [_episode_frame(ep, min(t, len(ep["frames"]) - 1), label, scale, ended=t >= len(ep["frames"]))
+               for ep, label in zip((left, right), labels)]
         sep = np.full((row[0].shape[0], 4, 3), 255, np.uint8)
         out.append(np.concatenate([row[0], sep, row[1]], 1))
     return write_gif(path, out, fps=10, upscale=1)
