@@ -570,3 +570,13 @@ def test_resnet18_bc_loads_local_torchvision_weights_with_imagenet_inputs(tiny_d
                      "resnet18", "--pretrained", str(tmp_path / bad), "--steps", "2"]) == 2
         assert msg in capsys.readouterr().err
         assert not (tmp_path / f"bc-{bad}").exists()  # refused before a run folder is made
+
+
+def test_score_says_when_the_data_is_not_the_densitys_task(runs, tiny_demos, tiny_explore, tmp_path, capsys):
+    enc, _, den = runs  # a pick-and-drop density
+    for data, note in ((tiny_demos, None), (tiny_explore, "holds exploration episodes, but the density models "
+                                                          "'pick-and-drop' demonstrations")):
+        assert main(["score", "--data", str(data), "--encoder", str(enc), "--density", str(den), "--out",
+                     str(tmp_path / "s"), "--plot-episodes", "0"]) == 0
+        err = capsys.readouterr().err
+        assert (note in err) if note else ("note:" not in err)

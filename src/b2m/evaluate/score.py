@@ -7,6 +7,7 @@ state, exactly as :meth:`b2m.recovery.Recovery.assess` would score it online, bu
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +16,7 @@ import numpy as np
 from b2m.config import ScoreConfig
 from b2m.data import open_dataset
 from b2m.data.arrays import FlatEpisodes
-from b2m.models.checkpoint import write_json
+from b2m.models.checkpoint import read_run_config, write_json
 from b2m.recovery import GateConfig, load_recovery
 from b2m.train.density import log_rho
 from b2m.train.encoder import encode_all
@@ -30,6 +31,11 @@ def score(cfg: ScoreConfig) -> dict[str, Any]:
                              f"{rec.image_size} px; score data of the size the models were trained on")
         flat = FlatEpisodes.load(ds, ds.episodes)
         attrs = {n: ds.attrs(n) for n in ds.episodes}
+        fitted_to = read_run_config(cfg.density, "density").get("train", {}).get("task")
+        held = "exploration episodes" if ds.kind == "explore" else f"{ds.task!r} episodes"
+        if fitted_to is not None and (ds.kind == "explore" or ds.task != fitted_to):  # allowed (an OOD test), but said
+            print(f"note: {cfg.data} holds {held}, but the density models {fitted_to!r} demonstrations: their "
+                  "steps are scored as states of that task", file=sys.stderr)
     lr = log_rho(rec.density, flat, encode_all(rec.encoder, flat))  # (N,)
     rb = np.concatenate([rec.gate.over_episode(lr[s:s + n]) for s, n in zip(flat.starts, flat.lengths)])
     episodes = []
