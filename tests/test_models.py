@@ -253,7 +253,9 @@ def test_gate_persist_acts_only_on_dips_that_last():
     low = three.over_episode(lr) < 0.5
     # a 1-step dip is ignored; a 4-step one counts from its 3rd step until the first high step after it
     assert low.tolist() == [False, False, False, False, False, True, True, False, False, False, True]
-    assert three.over_episode(lr[1:2])[0] < 0.5  # the window starts at the episode's first step
+    # a dip from the episode's first step must last 3 steps too: the steps before the episode count as on the data
+    assert (three.over_episode(np.array([-5.0, -5.0, -5.0, 5.0])) < 0.5).tolist() == [False, False, True, False]
+    assert three.over_episode(lr[1:2])[0] > 0.5
     with pytest.raises(ValueError, match="gate persist must be a whole number of steps >= 1"):
         GateConfig(persist=0)
 

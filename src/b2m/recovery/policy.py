@@ -50,8 +50,8 @@ class GateConfig:
     part of pi that descends the density, plus (1 - rho_bar) * pi_R, so that BC and pi_R never cancel."""
     persist: int = 1
     """The gate reads the highest log rho of the episode's last ``persist`` steps, so that recovery acts only on a
-    dip that lasts that many steps (b2m's variant; 3 measured best with the linear blend). 1: this step's alone, as
-    in the paper and the authors' code."""
+    dip that lasts that many steps, one from the episode's first step too (b2m's variant; 3 measured best with the
+    linear blend). 1: this step's alone, as in the paper and the authors' code."""
     hysteresis: float = 0.0
     """Nats (log gate only). Once log rho falls below eps, the gate reads eps + hysteresis as its offset until log
     rho climbs back above it, so that recovery hands the arm back well inside the demonstrations instead of at
@@ -89,8 +89,12 @@ class Gate:
         """The log rho the gate reads, from this episode's log rho so far (the last ``persist`` of them count).
 
         The highest one; a NaN (a degenerate step) loses to any finite value, and is read only if all are NaN.
+        Before the episode has ``persist`` steps, the missing ones count as on the data (+inf), so that a dip in
+        the first steps must last ``persist`` steps too: the start pose is every demonstration's, so a dip there
+        is the density's error, not a drift.
         """
-        return float(np.fmax.reduce(np.asarray(recent, float)[-self.persist:]))
+        recent = np.asarray(recent, float)[-self.persist:]
+        return math.inf if len(recent) < self.persist else float(np.fmax.reduce(recent))
 
     def over_episode(self, log_rho: np.ndarray) -> np.ndarray:
         """rho_bar at every step of one episode's log rho (T,), as ``Recovery.assess`` gives it step by step."""
