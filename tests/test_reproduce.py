@@ -202,3 +202,18 @@ def test_a_stage_reruns_when_its_input_was_remade_and_refuses_an_output_changed_
     Pipeline(C.ReproduceConfig(out=tmp_path / "r", preset="smoke", force=True)).stage(
         "collect d", data, up, collect)
     assert calls[-1] == "collect"
+
+
+def test_a_behaviour_revision_changes_the_hash_of_the_stages_it_affects_only(tmp_path, monkeypatch):
+    from dataclasses import replace
+
+    from b2m import config as C
+    from b2m.evaluate import reproduce
+
+    pl = reproduce.Pipeline(C.ReproduceConfig(out=tmp_path / "r", preset="smoke"))
+    plain = C.EvalConfig(policy=tmp_path / "bc", out=tmp_path / "r" / "evals" / "x.json")
+    persist = replace(plain, gate_persist=3)
+    assert "revisions" not in pl.portable(plain) and pl.portable(persist)["revisions"]
+    before = {c: pl.stage_hash(c, ()) for c in (plain, persist)}
+    monkeypatch.setattr(reproduce, "REVISIONS", [])
+    assert pl.stage_hash(plain, ()) == before[plain] and pl.stage_hash(persist, ()) != before[persist]

@@ -103,6 +103,13 @@ HASH_NEUTRAL: dict[tuple[str, str], Any] = {("TrainEncoderConfig", "augment_shif
                                              ("EvalConfig", "perturbation.trigger"): "step",
                                              ("EvalConfig", "perturbation.gripper"): "open"}
 
+# Changes of behaviour that no config field shows, each with the configs it affects: its tag is hashed into those
+# stages, so that results folders made before the change rerun them (and only them) instead of reporting the old
+# behaviour's results. (config class, applies to this config as hashed?, tag)
+REVISIONS: list[tuple[str, Callable[[dict[str, Any]], bool], str]] = [
+    ("EvalConfig", lambda d: d.get("gate_persist", 1) > 1, "gate-persist window starts full (2026-12-14)"),
+]
+
 
 def output_digest(output: Path) -> str:
     """What later stages read of a stage's output: the file's bytes, and for a run's weights also the calibration
@@ -247,6 +254,9 @@ class Pipeline:
                 sub = sub.get(k) if isinstance(sub, dict) else None
             if type(cfg).__name__ == kind and isinstance(sub, dict) and sub.get(leaf, object()) == neutral:
                 sub.pop(leaf)
+        tags = [tag for kind, applies, tag in REVISIONS if type(cfg).__name__ == kind and applies(d)]
+        if tags:
+            d["revisions"] = tags
         return d
 
     # ------------------------------------------------------------------ stages
