@@ -142,7 +142,8 @@ class Pipeline:
 
     def stage(self, name: str, output: Path, cfg: Any, fn: Callable[[], Any], deps: tuple[str, ...] = (),
               recalibrate: tuple[tuple[str, ...], Callable[[], Any]] | None = None) -> str:
-        """Run ``fn`` unless ``output`` was made by the same config (and the same upstream stages).
+        """Run ``fn`` unless ``output`` was made by the same config from the same upstream outputs (by hash, and by
+        the digests in the marker; an output changed by hand is refused, see ``require_unchanged``).
 
         ``recalibrate`` = (fields, refresh) for a training stage: when ``output`` was made by a
         config that differs from ``cfg`` only in those fields (calibration quantiles, which
