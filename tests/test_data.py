@@ -74,3 +74,31 @@ def test_explore_covers_workspace(tiny_explore):
     cells = np.floor((ee[:, :2] - lo) / (hi - lo) * 4).clip(0, 3).astype(int)
     covered = len({tuple(c) for c in cells})
     assert covered >= 0.8 * 16, f"explore covered only {covered}/16 cells"
+
+
+def test_writer_refuses_a_bad_episode_before_writing_and_stays_usable(tmp_path):
+    from b2m.data import DatasetWriter
+
+    T = 4
+
+    def episode(**over):
+        ep = {"obs/image": np.full((T, 64, 64, 3), 7, np.uint8), "obs/gripper": np.zeros(T),  # (T,) is taken as (T, 1)
+              "actions": np.zeros((T, 4), np.float32), "rewards": np.zeros(T), "dones": np.zeros(T, bool),
+              "states/ee_pos": np.zeros((T, 3)), "states/object_pos": np.zeros((T, 3))}
+        return {**ep, **over}
+
+    w = DatasetWriter(tmp_path / "d.hdf5", env_args={"task": "my-robot", "kind": "demos"})
+    bad = {"a float image would be cast to black": (episode(**{"obs/image": np.full((T, 64, 64, 3), 0.5)}), "uint8"),
+           "NaN": (episode(actions=np.full((T, 4), np.nan)), "NaN or infinite"),
+           "3-D actions": (episode(actions=np.zeros((T, 3))), r"expected \(4, 4\)"),
+           "other lengths": (episode(rewards=np.zeros(T + 1)), "rows, expected 4"),
+           "not square": (episode(**{"obs/image": np.zeros((T, 64, 48, 3), np.uint8)}), "square"),
+           "missing": ({k: v for k, v in episode().items() if k != "dones"}, "missing dones")}
+    for what, (ep, msg) in bad.items():
+        with pytest.raises(ValueError, match=msg):
+            w.add(ep, attrs={})
+    assert w.add(episode(), attrs={}) == "demo_0" and w.add(episode(), attrs={}) == "demo_1"
+    w.finish(valid_fraction=0.5, seed=0)
+    with open_dataset(tmp_path / "d.hdf5") as ds:
+        assert ds.episodes == ["demo_0", "demo_1"]
+        assert ds.episode("demo_0").gripper.shape == (T, 1) and (ds.episode("demo_0").image == 7).all()

@@ -228,6 +228,41 @@ def open_dataset(path: str | os.PathLike) -> Dataset:
 
 
 # ------------------------------------------------------------------- writing
+def episode_arrays(ep: dict[str, Any]) -> dict[str, np.ndarray]:
+    """``ep``'s arrays as they will be stored (:data:`EPISODE_KEYS`' dtypes), or a ValueError naming what is wrong.
+
+    Nothing is cast that would change a value: float images are refused, not truncated to black, and
+    non-finite numbers are refused, since training would turn them into NaN weights.
+    """
+    missing = [k for k in EPISODE_KEYS if k not in ep]
+    if missing:
+        raise ValueError(f"episode is missing {', '.join(missing)}; an episode has the arrays "
+                         f"{', '.join(EPISODE_KEYS)} (see the README's dataset layout)")
+    T = len(ep["actions"])
+    if T == 0:
+        raise ValueError("episode has no steps (actions has 0 rows)")
+    out = {}
+    for key, (trail, dtype) in EPISODE_KEYS.items():
+        raw = np.asarray(ep[key])
+        if key == "obs/image":
+            if raw.dtype != np.uint8:
+                raise ValueError(f"obs/image is {raw.dtype}; expected uint8 pixels 0-255 (for floats in [0, 1], "
+                                 "pass (255 * images).round().astype(np.uint8))")
+            if raw.ndim != 4 or raw.shape[3] != 3 or raw.shape[1] != raw.shape[2]:
+                raise ValueError(f"obs/image has shape {raw.shape}; expected (T, H, H, 3): square RGB frames")
+        elif raw.shape[1:] not in (trail, tuple(d for d in trail if d != 1), (*trail, 1)):  # (T,) for (T, 1), ...
+            raise ValueError(f"{key} has shape {raw.shape}; expected {(len(raw), *trail)} (T rows)")
+        if raw.shape[0] != T:
+            raise ValueError(f"{key} has {raw.shape[0]} rows, expected {T} (as many as actions)")
+        if raw.dtype.kind not in "biuf":
+            raise ValueError(f"{key} is {raw.dtype}; expected numbers")
+        if raw.dtype.kind == "f" and not np.isfinite(raw).all():
+            raise ValueError(f"{key} holds NaN or infinite values (first at row {int(np.argwhere(~np.isfinite(raw))[0][0])})")
+        out[key] = raw.reshape(T, *trail) if trail is not None else raw
+        out[key] = out[key].astype(dtype, copy=False)
+    return out
+
+
 class DatasetWriter:
     """Writes episodes to ``<out>.tmp`` and renames it to ``out`` on :meth:`finish`.
 
@@ -251,13 +286,13 @@ class DatasetWriter:
         self._env_args = {**env_args, "b2m_version": b2m.__version__}
 
     def add(self, ep: dict[str, np.ndarray], attrs: dict[str, Any]) -> str:
+        """Append one episode: arrays keyed as :data:`EPISODE_KEYS`, T rows each. All of them are checked before
+        anything is written, so a refused episode leaves the file as it was and the writer usable."""
         name = f"demo_{self._n}"
-        T = len(ep["actions"])
+        arrays = episode_arrays(ep)
+        T = len(arrays["actions"])
         g = self._data.create_group(name)
-        for key, (trail, dtype) in EPISODE_KEYS.items():
-            arr = np.asarray(ep[key], dtype=dtype)
-            if arr.shape[0] != T:
-                raise ValueError(f"{key} has {arr.shape[0]} rows, expected {T}")
+        for key, arr in arrays.items():
             if key == "obs/image":
                 g.create_dataset(key, data=arr, compression="gzip", compression_opts=4,
                                  chunks=(min(T, 16), *arr.shape[1:]), shuffle=True)
