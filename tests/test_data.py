@@ -35,6 +35,10 @@ def test_round_trip_keeps_robomimic_layout(tiny_demos):
 def test_missing_file(tmp_path):
     with pytest.raises(DatasetError, match="no such file"):
         open_dataset(tmp_path / "nope.hdf5")
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "config.json").write_text("{}")
+    with pytest.raises(DatasetError, match="is a run folder, not a dataset"):  # `b2m inspect runs/bc` by mistake
+        open_dataset(tmp_path / "run")
 
 
 def test_truncated_file(tiny_demos, tmp_path):

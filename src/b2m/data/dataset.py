@@ -214,6 +214,9 @@ def _py(v: Any) -> Any:
 def _open_h5(path: Path) -> h5py.File:
     if not path.exists():
         raise DatasetError(f"{path}: no such file; create it with `b2m collect demos` or `b2m collect explore`")
+    if path.is_dir():
+        what = "a run folder" if (path / "config.json").exists() else "a folder"
+        raise DatasetError(f"{path}: is {what}, not a dataset; pass the .hdf5 file that `b2m collect` wrote")
     try:
         return h5py.File(path, "r")
     except OSError as e:
