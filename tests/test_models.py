@@ -383,6 +383,8 @@ def test_bad_run_folders(tmp_path):
         load_model(tmp_path / "enc", "encoder")
     with pytest.raises(RunError, match="no such run folder"):
         load_model(tmp_path / "nothing", "encoder")
+    with pytest.raises(RunError, match=r"is a file; pass a run folder \(here: .*enc\)"):  # the weights, for the run
+        load_model(tmp_path / "enc" / "config.json", "encoder")
     (tmp_path / "junk").mkdir()
     (tmp_path / "junk" / "config.json").write_text("{not json")
     with pytest.raises(RunError, match="not valid JSON"):

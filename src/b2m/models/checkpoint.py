@@ -58,6 +58,9 @@ def read_run_config(run_dir: str | os.PathLike, kind: str | None = None) -> dict
     run_dir = Path(run_dir)
     hint = {"encoder": "b2m train encoder", "policy": "b2m train policy", "density": "b2m train density"}
     fix = f"train it with `{hint[kind]}`" if kind else "train it with `b2m train ...`"
+    if run_dir.is_file():  # a file inside a run (its model.safetensors), or a dataset, given for the run
+        inside = run_dir.parent if (run_dir.parent / "config.json").exists() else None
+        raise RunError(f"{run_dir}: is a file; pass a run folder" + (f" (here: {inside})" if inside else f", or {fix}"))
     if not run_dir.is_dir():
         raise RunError(f"{run_dir}: no such run folder; {fix}")
     cfg_path = run_dir / "config.json"
