@@ -86,3 +86,13 @@ def test_version(capsys):
 
     assert main(["--version"]) == 0
     assert capsys.readouterr().out.strip() == f"b2m {b2m.__version__}"
+
+
+def test_an_out_of_the_wrong_kind_is_refused_before_any_work(tmp_path, capsys):
+    (tmp_path / "folder").mkdir()
+    (tmp_path / "a-file").write_text("x")
+    assert main(["collect", "demos", "--task", "push", "--episodes", "1", "--out", str(tmp_path / "folder")]) == 2
+    assert "is a folder; --out names the .hdf5 file to write" in capsys.readouterr().err
+    assert main(["reproduce", "--preset", "smoke", "--out", str(tmp_path / "a-file")]) == 2
+    assert "is a file; --out names the results folder" in capsys.readouterr().err
+    assert list((tmp_path / "folder").iterdir()) == [] and (tmp_path / "a-file").read_text() == "x"

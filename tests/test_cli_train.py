@@ -1,6 +1,7 @@
 """Smoke tests: every train command end to end on tiny data with tiny budgets."""
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -133,6 +134,18 @@ def test_bc_and_density_refuse_exploration_data(runs, tiny_explore, tmp_path, ca
     assert "is 'explore' data, but BC imitates task demonstrations" in err
     assert "is 'explore' data, but the density is fitted to task demonstrations" in err
     assert not (tmp_path / "bc" / "model.safetensors").exists()
+
+
+def test_overwrite_with_unusable_data_keeps_the_run_that_was_there(runs, tiny_demos, tiny_explore, tmp_path, capsys):
+    bc = runs[1]
+    kept = tmp_path / "bc"
+    shutil.copytree(bc, kept)
+    before = {f.name: f.read_bytes() for f in kept.iterdir() if f.is_file()}
+    assert main(["train", "policy", "--data", str(tiny_explore), "--out", str(kept), "--overwrite", "--steps", "2"]) == 2
+    assert {f.name: f.read_bytes() for f in kept.iterdir() if f.is_file()} == before
+    (tmp_path / "a-file").write_text("x")
+    assert main(["train", "policy", "--data", str(tiny_demos), "--out", str(tmp_path / "a-file"), "--steps", "2"]) == 2
+    assert "is a file; --out names a run folder" in capsys.readouterr().err
 
 
 def test_resume_refuses_other_data_or_settings(tiny_demos, tiny_push, tmp_path, capsys):

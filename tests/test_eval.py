@@ -233,6 +233,13 @@ def test_runs_of_another_task_are_refused(trained, tmp_path, capsys):
     assert not out.exists()
 
 
+def test_eval_out_that_is_a_folder_is_refused_before_the_episodes(trained, tmp_path, capsys):
+    enc, bc, den = trained
+    assert main(["eval", "--task", "pick-and-drop", "--policy", str(bc), "--episodes", "2", "--workers", "1",
+                 "--out", str(tmp_path)]) == 2
+    assert "is a folder; --out names the summary JSON to write" in capsys.readouterr().err
+
+
 def test_a_density_of_another_task_than_the_policy_is_refused(trained, tiny_push, tmp_path):
     import b2m
 

@@ -274,6 +274,8 @@ class DatasetWriter:
 
     def __init__(self, out: str | os.PathLike, env_args: dict[str, Any], overwrite: bool = False) -> None:
         self.out = Path(out)
+        if self.out.is_dir():
+            raise ValueError(f"{self.out}: is a folder; --out names the .hdf5 file to write (say {self.out / 'data.hdf5'})")
         if self.out.exists() and not overwrite:
             raise FileExistsError(f"{self.out} exists; pass --overwrite to replace it, or choose another --out")
         self.out.parent.mkdir(parents=True, exist_ok=True)

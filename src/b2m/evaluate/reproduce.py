@@ -126,6 +126,8 @@ class Pipeline:
     def __init__(self, cfg: C.ReproduceConfig) -> None:
         self.cfg, self.p = cfg, PRESETS[cfg.preset]
         self.out = Path(cfg.out)
+        if self.out.is_file():
+            raise ValueError(f"{self.out}: is a file; --out names the results folder (made if missing)")
         self.out.mkdir(parents=True, exist_ok=True)
         for d in ("data", "runs", "evals", "plots", "videos"):
             (self.out / d).mkdir(exist_ok=True)

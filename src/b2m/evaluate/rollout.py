@@ -348,6 +348,8 @@ def evaluate(cfg: EvalConfig, manifold: np.ndarray | None = None,
     """Run the episodes (in ``pool``'s workers, if given), write ``out`` (summary JSON) and ``out.jsonl``."""
     from b2m.models.checkpoint import write_json
 
+    if Path(cfg.out).is_dir():  # found before the episodes run, not after
+        raise ValueError(f"{cfg.out}: is a folder; --out names the summary JSON to write (say {Path(cfg.out) / 'eval.json'})")
     solved = None
     if cfg.solved_by is not None:
         if not Path(cfg.solved_by).exists():

@@ -23,6 +23,8 @@ from b2m.train.encoder import encode_all
 
 
 def score(cfg: ScoreConfig) -> dict[str, Any]:
+    if Path(cfg.out).is_file():
+        raise ValueError(f"{cfg.out}: is a file; --out names the folder for scores.json and log_rho.png")
     rec = load_recovery(cfg.encoder, cfg.density, gate=GateConfig(eps=cfg.eps, tau=cfg.tau, persist=cfg.gate_persist,
                                                                        hysteresis=cfg.gate_hysteresis))
     with open_dataset(cfg.data) as ds:

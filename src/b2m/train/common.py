@@ -59,13 +59,15 @@ def start_run(cfg: Any, check: Callable[[Dataset], None] | None = None) -> Split
     """
     set_threads()
     seed_everything(cfg.seed)
-    prepare_run_dir(cfg.out, cfg.resume, cfg.overwrite)
-    if cfg.resume:
-        check_resume(cfg)
     with open_dataset(cfg.data) as ds:
         if check is not None:
             check(ds)
-        return Split(FlatEpisodes.load(ds, ds.train), FlatEpisodes.load(ds, ds.valid), ds.image_shape[0], ds.task)
+        split = Split(FlatEpisodes.load(ds, ds.train), FlatEpisodes.load(ds, ds.valid), ds.image_shape[0], ds.task)
+    # Only once the data is known to be usable: --overwrite deletes the run that was there.
+    prepare_run_dir(cfg.out, cfg.resume, cfg.overwrite)
+    if cfg.resume:
+        check_resume(cfg)
+    return split
 
 
 def require_demos(ds: Dataset, who: str) -> None:
@@ -114,6 +116,9 @@ def check_resume(cfg: Any) -> None:
 
 def prepare_run_dir(out: Path, resume: bool, overwrite: bool) -> None:
     out = Path(out)
+    if out.is_file():
+        raise RunError(f"{out}: is a file; --out names a run folder (a new or empty one, or a run to --resume "
+                       "or --overwrite)")
     if resume:
         if not (out / "state.json").exists():
             raise RunError(f"{out}: nothing to resume (no state.json); run without --resume to start it")
