@@ -217,3 +217,38 @@ def test_a_behaviour_revision_changes_the_hash_of_the_stages_it_affects_only(tmp
     before = {c: pl.stage_hash(c, ()) for c in (plain, persist)}
     monkeypatch.setattr(reproduce, "REVISIONS", [])
     assert pl.stage_hash(plain, ()) == before[plain] and pl.stage_hash(persist, ()) != before[persist]
+
+
+def test_an_interrupted_training_stage_resumes_to_the_same_weights(tmp_path, tiny_demos, monkeypatch):
+    import pytest
+
+    import b2m.train.policy as tp
+    from b2m import config as C
+    from b2m.evaluate.reproduce import Pipeline, resumed
+
+    def train_stage(out):
+        pl = Pipeline(C.ReproduceConfig(out=tmp_path / "r", preset="smoke"))
+        pc = C.TrainPolicyConfig(data=tiny_demos, out=out, steps=8, eval_every=4, batch_size=8, overwrite=True)
+        pl.stage("train bc", out / "model.safetensors", pc, lambda: tp.run(pc), resume=lambda: tp.run(resumed(pc)))
+
+    train_stage(tmp_path / "r" / "runs" / "whole")
+    real, calls = tp.random_shift, {"n": 0}
+
+    def interrupt_at_step_6(*a, **k):
+        calls["n"] += 1
+        if calls["n"] == 6:
+            raise KeyboardInterrupt  # Ctrl-C after the step-4 checkpoint
+        return real(*a, **k)
+
+    monkeypatch.setattr(tp, "random_shift", interrupt_at_step_6)
+    cut = tmp_path / "r" / "runs" / "cut"
+    with pytest.raises(KeyboardInterrupt):
+        train_stage(cut)
+    assert json.loads((cut / "model.safetensors.stage.json").read_text())["running"]
+    monkeypatch.setattr(tp, "random_shift", real)
+    train_stage(cut)
+    log = (tmp_path / "r" / "run.log").read_text()
+    assert "[resume] train bc" in log and "continuing its interrupted run" in log
+    for f in ("last.safetensors", "model.safetensors"):
+        assert (cut / f).read_bytes() == (tmp_path / "r" / "runs" / "whole" / f).read_bytes()
+    assert "running" not in json.loads((cut / "model.safetensors.stage.json").read_text())

@@ -111,6 +111,11 @@ REVISIONS: list[tuple[str, Callable[[dict[str, Any]], bool], str]] = [
 ]
 
 
+def resumed(cfg: Any) -> Any:
+    """A training config as ``--resume`` of its own run folder."""
+    return replace(cfg, resume=True, overwrite=False)
+
+
 def output_digest(output: Path) -> str:
     """What later stages read of a stage's output: the file's bytes, and for a run's weights also the calibration
     in the run's config.json (eps, BC's thresholds), which `b2m calibrate` rewrites without touching the weights.
@@ -143,7 +148,8 @@ class Pipeline:
             f.write(line + "\n")
 
     def stage(self, name: str, output: Path, cfg: Any, fn: Callable[[], Any], deps: tuple[str, ...] = (),
-              recalibrate: tuple[tuple[str, ...], Callable[[], Any]] | None = None) -> str:
+              recalibrate: tuple[tuple[str, ...], Callable[[], Any]] | None = None,
+              resume: Callable[[], Any] | None = None) -> str:
         """Run ``fn`` unless ``output`` was made by the same config from the same upstream outputs (by hash, and by
         the digests in the marker; an output changed by hand is refused, see ``require_unchanged``).
 
@@ -151,6 +157,10 @@ class Pipeline:
         config that differs from ``cfg`` only in those fields (calibration quantiles, which
         never change the weights), ``refresh()`` recalibrates the run in seconds instead of
         ``fn()`` retraining it.
+
+        ``resume`` (a training stage's ``--resume``) continues a run of this very stage that was interrupted: same
+        hash, same inputs, and a checkpoint in the folder. Resuming is bit-for-bit an uninterrupted run, so an
+        interruption costs at most one evaluation interval of training instead of the whole stage.
         """
         h = self.stage_hash(cfg, deps)
         marker = output.with_name(output.name + ".stage.json")
@@ -160,7 +170,7 @@ class Pipeline:
         changed = [d for d, v in done.get("inputs", {}).items() if inputs.get(d, v) != v]
         exists = not self.cfg.force and output.exists()
         recalibrated_by_hand = exists and self.require_unchanged(name, output, done)
-        if exists and done.get("hash") == h and not changed and not recalibrated_by_hand:
+        if exists and done.get("hash") == h and not changed and not recalibrated_by_hand and not done.get("running"):
             self.log(f"[cached] {name} ({h})")
             self.stage_wall[name] = float(done.get("wall_s", 0.0))
             self.hashes[name], self.digests[name] = h, output_digest(output)
@@ -173,21 +183,27 @@ class Pipeline:
         elif recalibrated_by_hand:
             why = "; its calibration was changed after this stage wrote it"
         step, action = fn, "run"
-        if (exists and recalibrate is not None and not changed
+        interrupted = (done.get("running") and done.get("hash") == h and done.get("inputs") == inputs
+                       and (output.parent / "state.json").exists())
+        if resume is not None and interrupted and not self.cfg.force:
+            step, action = resume, "resume"
+            why += "; continuing its interrupted run from the last evaluation (the same weights as an uninterrupted one)"
+        elif (exists and recalibrate is not None and not changed
                 and self.made_by_recalibratable(output.parent, cfg, deps, done, recalibrate[0])):
             step, action = recalibrate[1], "recal"
             why += "; only its calibration differs from this config's, the trained weights are kept"
             # kept while recalibrating, so that an interrupted recalibration redoes itself (config.json is written
             # atomically), but without the output's digest, which the recalibration is about to change
             write_json(marker, {k: v for k, v in done.items() if k != "output"})
-        else:
-            marker.unlink(missing_ok=True)
+        else:  # until it finishes, the marker says that this stage (this hash, these inputs) is being made
+            marker.parent.mkdir(parents=True, exist_ok=True)
+            write_json(marker, {"hash": h, "stage": name, "inputs": inputs, "running": True})
         t = time.perf_counter()
         self.log(f"{'[' + action + ']':<9}{name} ({h}) seed={self.cfg.seed}{why}")
         step()
         wall = time.perf_counter() - t
         # A recalibrated stage keeps its training's wall time, which the report sums as training time.
-        self.stage_wall[name] = wall if step is fn else float(done.get("wall_s", 0.0))
+        self.stage_wall[name] = float(done.get("wall_s", 0.0)) if action == "recal" else wall
         self.hashes[name], self.digests[name] = h, output_digest(output)
         made = {"hash": h, "stage": name, "wall_s": self.stage_wall[name], "output": self.digests[name], "inputs": inputs}
         if recalibrate is not None:  # the calibration fields this hash was made with, for made_by_recalibratable
@@ -283,7 +299,7 @@ class Pipeline:
                                    channels=p.encoder_channels,
                                    diagnose_data=(d / "pick-and-drop.hdf5", d / "push.hdf5"), **common)
         self.stage("train encoder", enc.out / "model.safetensors", enc, lambda: encoder.run(enc),
-                   ("collect explore", "collect pick-and-drop", "collect push"))
+                   ("collect explore", "collect pick-and-drop", "collect push"), resume=lambda: encoder.run(resumed(enc)))
         # Only the quantiles the user set: left at None they stay out of the configs as given, and so of the hashes.
         close_q = {} if self.cfg.gripper_quantile is None else {"gripper_quantile": self.cfg.gripper_quantile}
         eps_q = {} if self.cfg.calibration_quantile is None else {"calibration_quantile": self.cfg.calibration_quantile}
@@ -297,7 +313,8 @@ class Pipeline:
                                                 release_quantile=pc.release_quantile)
                 self.stage(f"train {name}", pc.out / "model.safetensors", pc, lambda pc=pc: policy.run(pc),
                            (f"collect {task}",),
-                           (("gripper_quantile", "release_quantile"), lambda c=again: policy.recalibrate(c)))
+                           (("gripper_quantile", "release_quantile"), lambda c=again: policy.recalibrate(c)),
+                           resume=lambda pc=pc: policy.run(resumed(pc)))
             members = []
             for k in range(p.density_seeds):
                 name = f"density-{task}" + (f"-seed{k}" if k else "")
@@ -307,7 +324,8 @@ class Pipeline:
                                                    quantile=dc.calibration_quantile)
                 self.stage(f"train {name}", dc.out / "model.safetensors", dc, lambda dc=dc: density.run(dc),
                            (f"collect {task}", "train encoder"),
-                           (("calibration_quantile",), lambda c=again_d: density.recalibrate(c)))
+                           (("calibration_quantile",), lambda c=again_d: density.recalibrate(c)),
+                           resume=lambda dc=dc: density.run(resumed(dc)))
                 members.append(name)
             if len(members) > 1:
                 ec = C.EnsembleDensityConfig(members=tuple(r / m for m in members), data=d / f"{task}.hdf5",
