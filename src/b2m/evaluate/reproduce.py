@@ -3,7 +3,7 @@
 Each stage (collect, train, eval) hashes its config together with the hashes of the stages
 it reads; a finished stage writes ``<output>.stage.json`` holding that hash and is skipped
 on a rerun unless ``--force``. A stage's outputs are written atomically, so an interrupted
-run resumes at the stage it was in.
+run resumes at the stage it was in, and a training stage from its last evaluation.
 
 The marker also holds digests of what the stage wrote and of what it read. So a stage whose
 inputs were remade with other contents (an upstream run retrained on another CPU, say) runs
