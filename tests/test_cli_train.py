@@ -214,23 +214,13 @@ def test_shared_shift_moves_both_frames_of_a_pair_alike():
 
 
 @pytest.mark.parametrize("extra", [[], ["--ema-decay", "0.9"]], ids=["plain", "ema"])
-def test_resumed_run_equals_uninterrupted(tiny_demos, tmp_path, monkeypatch, extra):
-    import b2m.train.policy as tp
-
+def test_resumed_run_equals_uninterrupted(tiny_demos, tmp_path, interrupt_bc, extra):
     base = ["train", "policy", "--data", str(tiny_demos), "--eval-every", "4", "--batch-size", "8", "--steps", "8",
             *extra]
     assert main(base + ["--out", str(tmp_path / "a")]) == 0
-    real, calls = tp.random_shift, {"n": 0}
-
-    def interrupt_at_step_6(*a, **k):
-        calls["n"] += 1
-        if calls["n"] == 6:
-            raise KeyboardInterrupt  # Ctrl-C after the step-4 checkpoint
-        return real(*a, **k)
-
-    monkeypatch.setattr(tp, "random_shift", interrupt_at_step_6)
+    interrupt_bc(6)  # Ctrl-C after the step-4 checkpoint
     assert main(base + ["--out", str(tmp_path / "b")]) == 130
-    monkeypatch.setattr(tp, "random_shift", real)
+    interrupt_bc(None)
     assert main(base + ["--out", str(tmp_path / "b"), "--resume"]) == 0
     a = (tmp_path / "a" / "last.safetensors").read_bytes()
     b = (tmp_path / "b" / "last.safetensors").read_bytes()

@@ -219,7 +219,7 @@ def test_a_behaviour_revision_changes_the_hash_of_the_stages_it_affects_only(tmp
     assert pl.stage_hash(plain, ()) == before[plain] and pl.stage_hash(persist, ()) != before[persist]
 
 
-def test_an_interrupted_training_stage_resumes_to_the_same_weights(tmp_path, tiny_demos, monkeypatch):
+def test_an_interrupted_training_stage_resumes_to_the_same_weights(tmp_path, tiny_demos, interrupt_bc):
     import pytest
 
     import b2m.train.policy as tp
@@ -232,20 +232,12 @@ def test_an_interrupted_training_stage_resumes_to_the_same_weights(tmp_path, tin
         pl.stage("train bc", out / "model.safetensors", pc, lambda: tp.run(pc), resume=lambda: tp.run(resumed(pc)))
 
     train_stage(tmp_path / "r" / "runs" / "whole")
-    real, calls = tp.random_shift, {"n": 0}
-
-    def interrupt_at_step_6(*a, **k):
-        calls["n"] += 1
-        if calls["n"] == 6:
-            raise KeyboardInterrupt  # Ctrl-C after the step-4 checkpoint
-        return real(*a, **k)
-
-    monkeypatch.setattr(tp, "random_shift", interrupt_at_step_6)
+    interrupt_bc(6)  # Ctrl-C after the step-4 checkpoint
     cut = tmp_path / "r" / "runs" / "cut"
     with pytest.raises(KeyboardInterrupt):
         train_stage(cut)
     assert json.loads((cut / "model.safetensors.stage.json").read_text())["running"]
-    monkeypatch.setattr(tp, "random_shift", real)
+    interrupt_bc(None)
     train_stage(cut)
     log = (tmp_path / "r" / "run.log").read_text()
     assert "[resume] train bc" in log and "continuing its interrupted run" in log
