@@ -27,6 +27,7 @@ import numpy as np
 import b2m
 from b2m import config as C
 from b2m.models.checkpoint import RunError, write_json
+from b2m.recovery.policy import file_digest
 
 PAPER = {  # Tables I and II of the paper (real robot, 20 trials each)
     ("pick-and-drop", "nominal"): {"BC": {"grasp": 0.25, "drop": 0.25}, "BC+R": {"grasp": 0.70, "drop": 0.55}},
@@ -120,7 +121,7 @@ def output_digest(output: Path) -> str:
     """What later stages read of a stage's output: the file's bytes, and for a run's weights also the calibration
     in the run's config.json (eps, BC's thresholds), which `b2m calibrate` rewrites without touching the weights.
     ``"<file>"`` or ``"<file>:<calibration>"``."""
-    d = hashlib.sha256(output.read_bytes()).hexdigest()[:16]
+    d = file_digest(output)
     if output.name == "model.safetensors":
         cal = json.loads((output.parent / "config.json").read_text()).get("calibration")
         d += ":" + hashlib.sha256(json.dumps(cal, sort_keys=True).encode()).hexdigest()[:16]
@@ -169,11 +170,12 @@ class Pipeline:
         # upstream stages whose output is no longer what this one read (remade on another CPU, recalibrated, ...)
         changed = [d for d, v in done.get("inputs", {}).items() if inputs.get(d, v) != v]
         exists = not self.cfg.force and output.exists()
-        recalibrated_by_hand = exists and self.require_unchanged(name, output, done)
+        now = output_digest(output) if exists else None
+        recalibrated_by_hand = exists and self.require_unchanged(name, output, done, now)
         if exists and done.get("hash") == h and not changed and not recalibrated_by_hand and not done.get("running"):
             self.log(f"[cached] {name} ({h})")
             self.stage_wall[name] = float(done.get("wall_s", 0.0))
-            self.hashes[name], self.digests[name] = h, output_digest(output)
+            self.hashes[name], self.digests[name] = h, now
             if "output" not in done or "inputs" not in done:  # a marker from before digests: record them now
                 write_json(marker, {**done, "output": self.digests[name], "inputs": inputs})
             return h
@@ -212,16 +214,17 @@ class Pipeline:
         self.log(f"[done]   {name} in {wall:.1f} s")
         return h
 
-    def require_unchanged(self, name: str, output: Path, done: dict[str, Any]) -> bool:
-        """Refuse to go on when ``output``'s contents are no longer what this stage wrote; say whether its calibration
-        alone changed (`b2m calibrate` by hand: recomputable in seconds from the weights, so it is redone, not refused).
+    def require_unchanged(self, name: str, output: Path, done: dict[str, Any], now: str) -> bool:
+        """Refuse to go on when ``output``'s contents (digest ``now``) are no longer what this stage wrote; say
+        whether its calibration alone changed (`b2m calibrate` by hand: recomputable in seconds from the weights, so
+        it is redone, not refused).
 
         For any other change, running the stage again would overwrite the file and skipping it would report
         results that this pipeline did not make; which of the two the user wants only they can say. A marker
         from before digests is trusted.
         """
         was = done.get("output")
-        if was is None or was == (now := output_digest(output)):
+        if was is None or was == now:
             return False
         if was.split(":")[0] == now.split(":")[0]:
             return True
