@@ -67,7 +67,8 @@ def sample_probe_states(ds: Dataset, n: int, rng: np.random.Generator, lo: float
     return pairs
 
 
-def _place(env, st: ProbeState):
+def place_probe(env, st: ProbeState):
+    """Rebuild a probe state in ``env``: (o_0 of its episode, the observation there, info)."""
     first, _ = env.reset(seed=st.seed)
     env.teleport(st.ee_pos, st.object_pos, closed=st.closed)
     obs, info = env.observe()
@@ -103,7 +104,7 @@ def ood_auroc(recovery: Recovery, ds: Dataset, n: int = 200, seed: int = 0, off_
     pairs = sample_probe_states(ds, n, rng, open_only=open_only)
     for a, b in pairs:
         for key, st in (("in", a), ("out", b)):
-            first, obs, _ = _place(env, st)
+            first, obs, _ = place_probe(env, st)
             recovery.reset(first, ever_closed=st.ever_closed)
             scores[key].append(recovery.assess(obs)["log_rho"])
     env.close()
@@ -137,7 +138,7 @@ def recovery_alone(recovery: Recovery, ds: Dataset, n: int = 100, steps: int = 3
     rng = np.random.default_rng(seed)
     d0, d1, flags = [], [], 0
     for _, st in sample_probe_states(ds, n, rng, open_only=open_only):
-        first, obs, info = _place(env, st)
+        first, obs, info = place_probe(env, st)
         recovery.reset(first, ever_closed=st.ever_closed)
         d0.append(np.linalg.norm(manifold - info["ee_pos"], axis=1).min())
         for _ in range(steps):
