@@ -109,7 +109,7 @@ def load_model(run_dir: str | os.PathLike, kind: str) -> tuple[torch.nn.Module, 
         state = load_file(str(run_dir / "model.safetensors"))
         model.load_state_dict(state)
     except Exception as e:  # truncated file, or weights of another architecture
-        raise RunError(f"{run_dir / 'model.safetensors'}: cannot be loaded into a {kind} model ({e}); retrain the run") from e
+        raise RunError(f"{run_dir / 'model.safetensors'}: cannot be loaded into {'an' if kind[0] in 'aeiou' else 'a'} {kind} model ({e}); retrain the run") from e
     model.eval()
     return model, cfg
 
