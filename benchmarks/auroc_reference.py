@@ -20,10 +20,10 @@ training episodes' own frames (each episode scored against its K nearest other t
 episodes). The AUROC of every (K, h) on the grid is written too; its maximum is an upper
 envelope tuned on the probes, labelled as such.
 
-What it answers: if a density that knows where the object started, from the same
-demonstrations, cannot separate the probes, the shortfall lies in the probes and the data
-(displaced tips that land on another part of the same path, and demonstrations that differ
-from one another), not in the MDN.
+What it answers: how much of the MDN's AUROC the probes themselves cap (a density that knows
+where the object started still rates displaced tips that land near another part of the same
+path as demonstrated), how much the encoder's error costs (latent against true-tip reference),
+and how much is left to the MDN (the MDN against the latent reference).
 Writes ``benchmarks/results/auroc-reference-<task>[-seed<seed>].json``.
 """
 
@@ -39,8 +39,8 @@ from tqdm import tqdm
 
 from b2m.data import open_dataset
 from b2m.envs import make_env
-from b2m.evaluate.offmanifold import PATH_BINS_CM, auroc, place_probe, sample_probe_states
-from b2m.models.checkpoint import load_model, write_json
+from b2m.evaluate.offmanifold import auroc, auroc_by_path, place_probe, sample_probe_states
+from b2m.models.checkpoint import write_json
 from b2m.models.common import as_image_batch
 from b2m.recovery import load_recovery
 
@@ -89,11 +89,9 @@ def select(bank: EpisodeBank, stride: int = 3) -> tuple[dict[str, float], list[d
 
 
 def auroc_report(s_in: np.ndarray, s_out: np.ndarray, dist: np.ndarray) -> dict:
-    bins = {}
-    for lo, hi in PATH_BINS_CM:
-        m = (dist * 100 >= lo) & (dist * 100 < (np.inf if hi is None else hi))
-        bins[f"{lo:g}-" + ("" if hi is None else f"{hi:g}")] = auroc(s_in, s_out[m]) if m.any() else None
-    return {"auroc": auroc(s_in, s_out), "auroc_off_path": auroc(s_in, s_out[dist >= 0.05]), "auroc_by_path_cm": bins}
+    """In all, off the path (>= 5 cm, as ``ood_auroc``) and by distance from it."""
+    return {"auroc": auroc(s_in, s_out), "auroc_off_path": auroc(s_in, s_out[dist >= 0.05]),
+            "auroc_by_path_distance": auroc_by_path(s_in, s_out, dist)}
 
 
 def main() -> None:
@@ -108,9 +106,8 @@ def main() -> None:
     a = p.parse_args()
     torch.set_num_threads(2)
     density = a.density or f"runs/density-{a.task}"
-    encoder, _ = load_model(a.results / a.encoder, "encoder")
-    encoder.eval()
     rec = load_recovery(a.results / a.encoder, a.results / density)
+    encoder = rec.encoder  # in eval mode; the latent reference reads the same E as the MDN
 
     @torch.no_grad()
     def encode(images: np.ndarray) -> np.ndarray:
@@ -169,7 +166,8 @@ def main() -> None:
         c = r["chosen"]
         print(f"{name} KDE, K={c['k']}, h={c['h_cm']} cm: AUROC {c['auroc']:.3f} (off the path {c['auroc_off_path']:.3f}); "
               f"best on the probes' grid {r['best_on_probes']['auroc']:.3f} (K={r['best_on_probes']['k']}, "
-              f"h={r['best_on_probes']['h_cm']} cm); by path distance {c['auroc_by_path_cm']}")
+              f"h={r['best_on_probes']['h_cm']} cm); by cm from the path "
+              + ", ".join(f"{b['path_cm']}: {b['auroc']:.3f} ({b['displaced']})" for b in c["auroc_by_path_distance"]))
 
 
 if __name__ == "__main__":

@@ -91,6 +91,21 @@ def auroc(pos: np.ndarray, neg: np.ndarray) -> float:
 PATH_BINS_CM = ((0.0, 2.0), (2.0, 3.0), (3.0, 5.0), (5.0, None))  # cm from the path; None: no upper end
 
 
+def auroc_by_path(scores_in, scores_out, path_distance: np.ndarray) -> list[dict[str, Any]]:
+    """AUROC of the demonstrated states against the displaced ones in each band of distance from their path.
+
+    Near the path, p(z | o_0, g), which pools every step of the episode, is rightly about as high as
+    on the demonstrated step itself, so the separation grows with the distance."""
+    out = np.asarray(scores_out, float)
+    cm = np.asarray(path_distance, float) * 100
+    bands = []
+    for lo, hi in PATH_BINS_CM:
+        m = (cm >= lo) & (cm < (np.inf if hi is None else hi))
+        bands.append({"path_cm": [lo, hi], "displaced": int(m.sum()),
+                      "auroc": auroc(scores_in, out[m]) if m.any() else None})
+    return bands
+
+
 def ood_auroc(recovery: Recovery, ds: Dataset, n: int = 200, seed: int = 0, off_path: float = 0.05,
               open_only: bool = False) -> dict[str, Any]:
     """AUROC of log rho, demonstrated states against the same states displaced 5-15 cm.
@@ -113,14 +128,8 @@ def ood_auroc(recovery: Recovery, ds: Dataset, n: int = 200, seed: int = 0, off_
     dist = np.array([b.path_distance for _, b in pairs])
     off = dist >= off_path
     out = np.asarray(scores["out"])
-    # How the separation grows with the distance from the episode's path: near it, p(z | o_0, g), which
-    # pools every step of the episode, is rightly about as high as on the demonstrated step itself.
-    by_path = []
-    for lo, hi in PATH_BINS_CM:
-        m = (dist * 100 >= lo) & (dist * 100 < (np.inf if hi is None else hi))
-        by_path.append({"path_cm": [lo, hi], "displaced": int(m.sum()),
-                        "auroc": auroc(scores["in"], out[m]) if m.any() else None})
-    return {"auroc": auroc(scores["in"], out), "pairs": n, "auroc_by_path_distance": by_path,
+    return {"auroc": auroc(scores["in"], out), "pairs": n,
+            "auroc_by_path_distance": auroc_by_path(scores["in"], out, dist),
             "log_rho_in_median": float(np.median(scores["in"])), "log_rho_out_median": float(np.median(out)),
             "off_path_m": off_path, "displaced_off_path": int(off.sum()),
             "auroc_off_path": auroc(scores["in"], out[off]) if off.any() else None}
