@@ -337,19 +337,24 @@ def _flat_episodes(lengths, rng):
 
 
 def test_checkpoint_round_trip(tmp_path):
+    """A loaded run gives the saved module's outputs bit for bit, with channels_last weights (the images' layout)."""
     torch.manual_seed(0)
     x = as_image_batch(_images(), 64)
     models = {
-        "encoder": Encoder(EncoderConfig()),
-        "policy": BCPolicy(PolicyConfig()),
-        "density": DensityNet(DensityConfig()),
+        "encoder": ("encoder", Encoder(EncoderConfig())),
+        "policy": ("policy", BCPolicy(PolicyConfig())),
+        "policy-resnet18": ("policy", BCPolicy(PolicyConfig(backbone="resnet18"))),
+        "density": ("density", DensityNet(DensityConfig())),
     }
-    models["policy"].set_normalizer(torch.randn(10, 3) * 0.01)
-    for kind, m in models.items():
+    for name, (kind, m) in models.items():
+        if kind == "policy":
+            m.set_normalizer(torch.randn(10, 3) * 0.01)
         m.eval()
-        save_model(tmp_path / kind, kind, m, {"seed": 0})
-        m2, cfg = load_model(tmp_path / kind, kind)
+        save_model(tmp_path / name, kind, m, {"seed": 0})
+        m2, cfg = load_model(tmp_path / name, kind)
         assert cfg["kind"] == kind
+        convs = [p for p in m2.parameters() if p.ndim == 4]
+        assert convs and all(p.is_contiguous(memory_format=torch.channels_last) for p in convs)
         with torch.no_grad():
             if kind == "policy":
                 assert torch.equal(m(x, torch.ones(2, 1)), m2(x, torch.ones(2, 1)))

@@ -110,7 +110,10 @@ def load_model(run_dir: str | os.PathLike, kind: str) -> tuple[torch.nn.Module, 
         model.load_state_dict(state)
     except Exception as e:  # truncated file, or weights of another architecture
         raise RunError(f"{run_dir / 'model.safetensors'}: cannot be loaded into {'an' if kind[0] in 'aeiou' else 'a'} {kind} model ({e}); retrain the run") from e
-    model.eval()
+    # The images come channels_last (as_image_batch), as in training. Weights loaded into a fresh
+    # module are contiguous, and oneDNN then converts one or the other at every call: at batch 1
+    # that doubled the ResNet18 BC's forward (10.4 against 4.3 ms) for bit-identical outputs.
+    model.eval().to(memory_format=torch.channels_last)
     return model, cfg
 
 
