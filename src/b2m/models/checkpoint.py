@@ -111,8 +111,8 @@ def load_model(run_dir: str | os.PathLike, kind: str) -> tuple[torch.nn.Module, 
     except Exception as e:  # truncated file, or weights of another architecture
         raise RunError(f"{run_dir / 'model.safetensors'}: cannot be loaded into {'an' if kind[0] in 'aeiou' else 'a'} {kind} model ({e}); retrain the run") from e
     # The images come channels_last (as_image_batch), as in training. Weights loaded into a fresh
-    # module are contiguous, and oneDNN then converts one or the other at every call: at batch 1
-    # that doubled the ResNet18 BC's forward (10.4 against 4.3 ms) for bit-identical outputs.
+    # module are contiguous, and every call then paid for the mismatch: at batch 1 the ResNet18
+    # BC's forward took 7.5-7.9 ms instead of 4.1-4.2 (Intel), for bit-identical outputs.
     model.eval().to(memory_format=torch.channels_last)
     return model, cfg
 
