@@ -134,6 +134,46 @@ def test_step_hook_sees_every_step_and_the_push():
     assert np.allclose(push[:, 3], 0.0) and np.allclose(np.linalg.norm(push[:, :2], axis=1).sum(), p.magnitude, atol=1e-5)
 
 
+class _Still:
+    """An agent that always asks for no motion with the gripper open: what the arm does is the noise alone."""
+
+    def reset(self, obs):
+        pass
+
+    def act(self, obs):
+        return np.zeros(4, np.float32), {}
+
+
+def test_action_noise_is_added_to_the_policys_steps_only_and_is_seeded():
+    from b2m.evaluate.rollout import run_episode
+
+    cfg = EvalConfig(task="pick-and-drop", policy="unused: the agent is passed in", condition="perturbed", episodes=1,
+                     workers=1, max_episode_steps=60, action_noise=0.01)
+    env = make_env("pick-and-drop", max_episode_steps=60)
+    runs = []
+    for _ in range(2):
+        seen = []
+        run_episode(cfg, 0, agent=_Still(), env=env, on_step=lambda t, info, a, pinfo, forced: seen.append((forced, a.copy())))
+        runs.append(seen)
+    assert all(np.array_equal(a, b) for (_, a), (_, b) in zip(*runs))  # same seed, same draws
+    seen = runs[0]
+    draws = np.random.default_rng([cfg.seed, 0, 13]).normal(0.0, 0.01, (len(seen), 3))
+    p = cfg.perturbation
+    for t, (forced, a) in enumerate(seen):
+        if forced:  # the push and the pause are the protocol's, untouched
+            assert np.array_equal(a, perturbation_action(p, _theta(cfg), t))
+        else:
+            assert np.allclose(a[:3], draws[t], atol=1e-7) and a[3] == 0.0
+    free = np.array([a[:3] for f, a in seen if not f])
+    assert len(free) == 60 - p.push_steps - p.pause_steps and 0.007 < free.std() < 0.013
+
+
+def _theta(cfg):
+    """The push direction episode 0 of ``cfg`` draws (as run_episode does)."""
+    p = cfg.perturbation
+    return float(np.random.default_rng([cfg.seed, 0, 7]).uniform(p.theta_low, p.theta_high))
+
+
 def test_push_after_the_grasp_keeps_the_object_in_hand():
     from b2m.evaluate.rollout import run_episode
 
@@ -174,7 +214,8 @@ def test_worker_count_does_not_change_results(trained, tmp_path):
     for w in (1, 2):
         out = tmp_path / f"w{w}.json"
         assert main(["eval", "--task", "pick-and-drop", "--policy", str(bc), "--encoder", str(enc), "--density", str(den),
-                     "--condition", "perturbed", "--episodes", "2", "--workers", str(w), "--out", str(out)]) == 0
+                     "--condition", "perturbed", "--episodes", "2", "--workers", str(w), "--action-noise", "0.005",
+                     "--out", str(out)]) == 0
         outs.append(out.with_suffix(".jsonl").read_text())
     assert outs[0] == outs[1]
 
@@ -259,6 +300,9 @@ def test_eval_config_errors():
         EvalConfig(expert=True, condition="windy")
     with pytest.raises(ValueError, match="--max-episode-steps must be >= 1"):
         EvalConfig(expert=True, max_episode_steps=0)
+    for bad in (-0.01, float("nan")):
+        with pytest.raises(ValueError, match="--action-noise must be a finite std >= 0"):
+            EvalConfig(expert=True, action_noise=bad)
 
 
 def test_capture_keeps_only_the_steps_the_policy_chose():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -566,11 +567,18 @@ class EvalConfig:
     max_episode_steps: int | None = None
     """Time limit override (default: the task's, 100 steps for pick-and-drop, 120 for push). For ablations:
     the reproduced tables always use the task's limit, perturbation steps included."""
+    action_noise: float = 0.0
+    """Actuation noise (b2m's condition, with either --condition): the std in metres of zero-mean Gaussian noise added
+    to each axis of every xyz step the policy or the demonstrator sends (never to the push or the pause), so that the
+    arm drifts off where it was told to go, step after step. The noise of step t depends only on (--seed, episode, t),
+    so every policy meets the same draws. 0: none, as the paper."""
 
     def __post_init__(self) -> None:
         check_task(self.task)
         if self.max_episode_steps is not None and self.max_episode_steps < 1:
             raise ValueError(f"--max-episode-steps must be >= 1, got {self.max_episode_steps}")
+        if not (math.isfinite(self.action_noise) and self.action_noise >= 0):
+            raise ValueError(f"--action-noise must be a finite std >= 0 (metres per step and axis), got {self.action_noise}")
         if self.gripper_threshold is not None and not 0.0 < self.gripper_threshold < 1.0:
             raise ValueError(f"--gripper-threshold must be in (0, 1), got {self.gripper_threshold}")
         if self.release_threshold is not None and not 0.0 < self.release_threshold < 1.0:

@@ -101,6 +101,7 @@ PRESETS = {
 HASH_NEUTRAL: dict[tuple[str, str], Any] = {("TrainEncoderConfig", "augment_shift"): 0,
                                              ("TrainPolicyConfig", "ema_decay"): 0.0,
                                              ("EvalConfig", "gate_hysteresis"): 0.0,
+                                             ("EvalConfig", "action_noise"): 0.0,
                                              ("EvalConfig", "perturbation.trigger"): "step",
                                              ("EvalConfig", "perturbation.gripper"): "open"}
 

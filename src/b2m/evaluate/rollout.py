@@ -90,6 +90,8 @@ def run_episode(cfg: EvalConfig, i: int, agent=None, env=None, manifold: np.ndar
 
     seed = eval_seed(cfg.seed, i)
     rng = np.random.default_rng([cfg.seed, i, 7])
+    # its own stream, drawn at every step: step t's noise is the same whichever policy acts and whatever came before
+    noise_rng = np.random.default_rng([cfg.seed, i, 13]) if cfg.action_noise > 0 else None
     p = cfg.perturbation
     theta = float(rng.uniform(p.theta_low, p.theta_high)) if cfg.condition == "perturbed" else None
     obs, info = env.reset(seed=seed)
@@ -122,6 +124,11 @@ def run_episode(cfg: EvalConfig, i: int, agent=None, env=None, manifold: np.ndar
             a = forced
         elif rho_bar is not None:
             rho_bars.append(rho_bar)
+        if noise_rng is not None:
+            noise = noise_rng.normal(0.0, cfg.action_noise, 3)
+            if forced is None:
+                a = np.array(a, np.float32, copy=True)
+                a[:3] += noise
         if record:
             frames.append(obs["image"])
             trace["rho_bar"].append(rho_bar)
@@ -193,7 +200,8 @@ def check_task(cfg: EvalConfig) -> None:
 _W: dict[str, Any] = {}
 # EvalConfig fields that say which episodes to run and where to write them, not how the agent
 # or the env is built: a worker keeps its agent and env across evaluations that differ only in these.
-_EPISODE_FIELDS = ("condition", "episodes", "seed", "out", "workers", "perturbation", "solved_by", "record")
+_EPISODE_FIELDS = ("condition", "episodes", "seed", "out", "workers", "perturbation", "solved_by", "record",
+                   "action_noise")
 _KEEP_AGENTS = 16  # agents a worker holds at once: every policy of `b2m reproduce` (a BC+R agent is ~2.5 MB)
 
 
