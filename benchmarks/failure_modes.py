@@ -5,6 +5,7 @@
     python benchmarks/failure_modes.py --results results --condition perturbed --seed 0 --magnitude 0.15
     python benchmarks/failure_modes.py --results results --seed 1 --density density-pick-and-drop-phases3
     python benchmarks/failure_modes.py --results results --seed 0 --bc-only --carry --magnitude 0.20
+    python benchmarks/failure_modes.py --results results --condition nominal --seed 0 --action-noise 0.01
 
 Same episodes, seeds and protocol as `b2m eval` (``--seed 1`` is disjoint from the tables' seed 0).
 Outcomes, first match wins:
@@ -18,6 +19,7 @@ Outcomes, first match wins:
 - never closed, moving: the rest (still on its way when time ran out).
 For stalled episodes it also reports rho_bar and the cosine between BC's and the recovery's
 xyz actions over those last 20 steps: a cosine near -1 means the two cancel in the blend.
+``--action-noise S``: b2m's actuation noise (``b2m eval --action-noise``) on every step the policy sends.
 ``--carry``: the push with the object in hand of `benchmarks/carry_push.sh` (begun 5 steps after
 the first grasp, gripper held closed); ``--quadrant 2``: theta ~ U[pi/2, pi), away from the bin. Writes ``benchmarks/results/failures-<policy>-<condition>-seed<seed>.json``.
 """
@@ -150,11 +152,13 @@ def main() -> None:
                    help="push mid-carry: 5 steps after the first grasp, with the gripper held closed")
     p.add_argument("--quadrant", type=int, default=1, choices=(1, 2),
                    help="1: theta ~ U[0, pi/2) (the authors'); 2: U[pi/2, pi), away from the bin along x (-q2)")
+    p.add_argument("--action-noise", type=float, default=0.0,
+                   help="std (m) of actuation noise on each step the policy sends (`b2m eval --action-noise`); -n<cm>cm")
     a = p.parse_args()
     runs = a.results / "runs"
     extra = {} if a.bc_only else {"encoder": runs / "encoder", "density": runs / a.density, "blend": a.blend}
     cfg = EvalConfig(task="pick-and-drop", policy=runs / a.policy, condition=a.condition, episodes=a.episodes,
-                     seed=a.seed, workers=a.workers, **extra,
+                     seed=a.seed, workers=a.workers, action_noise=a.action_noise, **extra,
                      perturbation=PerturbationConfig(
                          **({} if a.magnitude is None else {"magnitude": a.magnitude}),
                          **(CARRY_PUSH if a.carry else {}), **(OTHER_QUADRANT if a.quadrant == 2 else {})))
@@ -164,6 +168,8 @@ def main() -> None:
               "magnitude_m": cfg.perturbation.magnitude, "carry": a.carry, "summary": summarize(eps), "episodes": eps}
     tag = ("-carry" if a.carry else "") + ("" if a.magnitude is None else f"-m{round(a.magnitude * 100)}cm")
     tag += "" if a.quadrant == 1 else f"-q{a.quadrant}"
+    tag += "" if not a.action_noise else f"-n{100 * a.action_noise:g}cm"
+    tag += "" if a.bc_only or a.blend == "linear" else f"-{a.blend}"  # BC alone has no blend
     tag += "" if a.bc_only or a.density == "density-pick-and-drop" else f"-{a.density}"
     out = Path(f"benchmarks/results/failures-{a.policy}-{method}-{a.condition}-seed{a.seed}{tag}.json")
     write_json(out, result)
