@@ -1,5 +1,6 @@
 import json
 
+import numpy as np
 import pytest
 
 from b2m.cli import main
@@ -28,6 +29,21 @@ def test_collect_inspect_and_refuse_overwrite(tmp_path, capsys):
     assert summary["episodes"] == 2 and summary["image_size"] == [64, 64, 3]
     assert (tmp_path / "push_sheet.png").stat().st_size > 0
     assert (tmp_path / "push_episode.gif").stat().st_size > 0
+
+
+def test_collect_demos_with_injected_noise_says_so_in_the_file(tmp_path):
+    plain, noisy = tmp_path / "plain.hdf5", tmp_path / "noisy.hdf5"
+    for out, extra in ((plain, []), (noisy, ["--inject-noise", "0.01"])):
+        assert main(["collect", "demos", "--episodes", "1", "--out", str(out), *extra]) == 0
+    with open_dataset(plain) as a, open_dataset(noisy) as b:
+        assert "inject_noise" not in a.env_args and b.env_args["inject_noise"] == 0.01
+        ea, eb = a.episode(a.episodes[0]), b.episode(b.episodes[0])
+        n = min(len(ea), len(eb))
+        assert not np.allclose(ea.ee_pos[:n], eb.ee_pos[:n], atol=1e-3)  # the noise moved the arm
+    from b2m.config import CollectDemosConfig
+
+    with pytest.raises(ValueError, match="--inject-noise must be a finite std >= 0"):
+        CollectDemosConfig(inject_noise=-1.0)
 
 
 def test_collect_explore(tmp_path):

@@ -30,6 +30,23 @@ def test_recorded_actions_equal_what_env_received():
     assert np.array_equal(ep["actions"], np.stack(received))
 
 
+def test_injected_noise_moves_the_arm_but_the_labels_stay_the_demonstrators():
+    env = make_env("pick-and-drop")
+    received = []
+    step = env.step
+
+    def spy(action):
+        received.append(np.array(action, np.float32))
+        return step(action)
+
+    env.step = spy
+    ep, _ = record_episode(env, make_expert("pick-and-drop", seed=5), 5, inject_noise=0.01)
+    sent = np.stack(received)
+    noise = np.random.default_rng([5, 13]).normal(0.0, 0.01, (len(sent), 3))  # the episode's own stream
+    assert np.allclose(sent[:, :3] - ep["actions"][:, :3], noise, atol=1e-6)  # executed = recorded + noise
+    assert np.array_equal(sent[:, 3], ep["actions"][:, 3])  # the gripper is never noised
+
+
 def test_teleop_noise_is_seeded_and_imperfect():
     cfg = TeleopNoiseConfig(hesitation_prob=0.2)
     a = TeleopNoise(cfg, np.random.default_rng(1))

@@ -64,6 +64,10 @@ class CollectDemosConfig:
     """Fraction of episodes put in mask/valid."""
     noise: TeleopNoiseConfig = field(default_factory=TeleopNoiseConfig)
     """Teleoperation imperfections of the demonstrator."""
+    inject_noise: float = 0.0
+    """Noise injection (b2m's option, DART: Laskey et al., 2017): the env executes each demonstrator step plus zero-mean
+    Gaussian noise of this std in metres per axis, and the dataset records the step the demonstrator sent, so that BC
+    sees off-course states labelled with the demonstrator's correction. 0: none (the paper's data)."""
 
     def __post_init__(self) -> None:
         check_task(self.task)
@@ -71,6 +75,8 @@ class CollectDemosConfig:
             object.__setattr__(self, "episodes", {"pick-and-drop": 120, "push": 60}[self.task])
         if self.episodes < 1:
             raise ValueError(f"--episodes must be >= 1, got {self.episodes}")
+        if not (math.isfinite(self.inject_noise) and self.inject_noise >= 0):
+            raise ValueError(f"--inject-noise must be a finite std >= 0 (metres per step and axis), got {self.inject_noise}")
         _check_env_fields(self.image_size, self.lag_tau)
         _check_fraction("--valid-fraction", self.valid_fraction)
 

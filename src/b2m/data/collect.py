@@ -18,10 +18,16 @@ def episode_seed(seed: int, i: int) -> int:
     return seed * EPISODE_SEED_STRIDE + i
 
 
-def record_episode(env: TabletopEnv, expert: Expert, seed: int) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """Run ``expert`` for one episode; return the arrays in dataset layout and the last info."""
+def record_episode(env: TabletopEnv, expert: Expert, seed: int,
+                   inject_noise: float = 0.0) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Run ``expert`` for one episode; return the arrays in dataset layout and the last info.
+
+    ``inject_noise`` > 0: the env executes each step plus Gaussian noise of that std per axis (seeded by the
+    episode), while ``actions`` keeps the step the expert sent, its correction of where the noise took the arm.
+    """
     obs, info = env.reset(seed=seed)
     expert.reset(info)
+    rng = np.random.default_rng([seed, 13]) if inject_noise > 0 else None
     rec: dict[str, list] = {k: [] for k in ("obs/image", "obs/gripper", "actions", "rewards", "dones",
                                              "states/ee_pos", "states/object_pos")}
     done = False
@@ -31,7 +37,11 @@ def record_episode(env: TabletopEnv, expert: Expert, seed: int) -> tuple[dict[st
         rec["obs/gripper"].append(obs["gripper"])
         rec["states/ee_pos"].append(info["ee_pos"])
         rec["states/object_pos"].append(info["object_pos"])
-        obs, reward, terminated, truncated, info = env.step(action)
+        executed = action
+        if rng is not None:
+            executed = np.array(action, np.float32, copy=True)
+            executed[:3] += rng.normal(0.0, inject_noise, 3)
+        obs, reward, terminated, truncated, info = env.step(executed)
         done = terminated or truncated
         rec["actions"].append(action)
         rec["rewards"].append(reward)
@@ -50,16 +60,20 @@ def _episode_attrs(task: str, seed: int, info: dict[str, Any]) -> dict[str, Any]
 def _collect(
     out, kind: str, task: str, env_kwargs: dict[str, Any], n_episodes: int, seed: int, make: Callable[[int], Expert],
     overwrite: bool, keep_failures: bool, valid_fraction: float, desc: str, max_attempts: int,
+    inject_noise: float = 0.0,
 ) -> dict[str, Any]:
     env = make_env(task, **env_kwargs)
-    writer = DatasetWriter(out, {"task": task, "kind": kind, "env_kwargs": env_kwargs}, overwrite=overwrite)
+    env_args = {"task": task, "kind": kind, "env_kwargs": env_kwargs}
+    if inject_noise:  # only when used, so that the paper's datasets stay as they were
+        env_args["inject_noise"] = inject_noise
+    writer = DatasetWriter(out, env_args, overwrite=overwrite)
     kept = dropped = attempts = 0
     try:
         with tqdm(total=n_episodes, desc=desc, unit="ep") as bar:
             while kept < n_episodes and attempts < max_attempts:
                 s = episode_seed(seed, attempts)
                 attempts += 1
-                ep, info = record_episode(env, make(s), s)
+                ep, info = record_episode(env, make(s), s, inject_noise)
                 if info["success"] or keep_failures:
                     writer.add(ep, _episode_attrs(task, s, info))
                     kept += 1
@@ -87,6 +101,7 @@ def collect_demos(cfg) -> dict[str, Any]:
         cfg.out, "demos", cfg.task, cfg.env_kwargs(), cfg.episodes, cfg.seed,
         lambda s: make_expert(cfg.task, noise=cfg.noise, seed=s),
         cfg.overwrite, cfg.keep_failures, cfg.valid_fraction, f"collect {cfg.task}", 3 * cfg.episodes + 10,
+        cfg.inject_noise,
     )
 
 

@@ -102,6 +102,7 @@ HASH_NEUTRAL: dict[tuple[str, str], Any] = {("TrainEncoderConfig", "augment_shif
                                              ("TrainPolicyConfig", "ema_decay"): 0.0,
                                              ("EvalConfig", "gate_hysteresis"): 0.0,
                                              ("EvalConfig", "action_noise"): 0.0,
+                                             ("CollectDemosConfig", "inject_noise"): 0.0,
                                              ("EvalConfig", "perturbation.trigger"): "step",
                                              ("EvalConfig", "perturbation.gripper"): "open"}
 
