@@ -15,7 +15,12 @@ holds the same config is read, not rerun (``--force`` reruns it), so an interrup
 cells are the tables' (the same configs). Rows: BC alone, BC+R (the paper's method: linear blend,
 the authors' gate), BC+R with b2m's gate window (``--gate-persist 3``), BC+R with b2m's tangent
 blend, and the scripted demonstrator. Eval JSONs go to ``<results>/action-noise/``; the pooled
-table and plot to ``benchmarks/results/action-noise[-perturbed].{json,md,png}``.
+table and plot to ``benchmarks/results/action-noise[-perturbed][-POLICY].{json,md,png}``.
+
+    python benchmarks/action_noise.py --results results --tasks pick-and-drop --policy bc-pick-and-drop-inject1cm
+
+evaluates another BC run of the one task given instead, e.g. one trained on ``b2m collect demos --inject-noise``
+data (DART), with the same encoder and density.
 """
 
 from __future__ import annotations
@@ -45,6 +50,7 @@ COLORS = {"BC": "tab:red", "BC+R": "tab:blue", "BC+R persist 3": "tab:cyan", "BC
 
 def cell_config(runs: Path, task: str, row: str, noise: float, seed: int, a: argparse.Namespace, out: Path) -> EvalConfig:
     policy, density, _ = TASKS[task]
+    policy = a.policy or policy
     kw = dict(ROWS[row])
     if kw.pop("recovery", False):
         kw |= {"encoder": runs / "encoder", "density": runs / density}
@@ -75,6 +81,8 @@ def sweep(a: argparse.Namespace, pool: EvalPool) -> list[dict]:
                 per_seed, lengths, gates, files = [], [], [], []
                 for seed in a.seeds:
                     tag = f"{task}-{a.condition}-{row.replace('+', 'p').replace(' ', '-')}-n{noise:g}-s{seed}"
+                    if a.policy and row != "demonstrator":
+                        tag = f"{a.policy}-{tag}"
                     cfg = cell_config(runs, task, row, noise, seed, a, evals / f"{tag}.json")
                     s = done(cfg) if not a.force else None
                     if s is None:
@@ -175,9 +183,14 @@ def main() -> None:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--out-dir", type=Path, default=Path("benchmarks/results"))
     p.add_argument("--force", action="store_true", help="rerun cells whose eval JSON already holds the same config")
+    p.add_argument("--policy", default=None,
+                   help="another BC run under <results>/runs for the one task of --tasks (e.g. one trained on "
+                        "--inject-noise data); its cells and outputs are named after it")
     a = p.parse_args()
+    if a.policy and len(a.tasks) != 1:
+        p.error("--policy names one task's BC run: pass a single --tasks")
     a.out_dir.mkdir(parents=True, exist_ok=True)
-    name = "action-noise" + ("" if a.condition == "nominal" else f"-{a.condition}")
+    name = "action-noise" + ("" if a.condition == "nominal" else f"-{a.condition}") + (f"-{a.policy}" if a.policy else "")
     with EvalPool(a.workers) as pool:  # one set of workers for every cell
         pooled = sweep(a, pool)
     if "BC" in a.rows:
