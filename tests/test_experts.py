@@ -16,7 +16,8 @@ def test_demonstrators_succeed(task):
     assert wins >= 3
 
 
-def test_recorded_actions_equal_what_env_received():
+def _recorded_and_sent(inject_noise: float = 0.0):
+    """A pick-and-drop demonstration, and the actions its env.step received."""
     env = make_env("pick-and-drop")
     received = []
     step = env.step
@@ -26,22 +27,17 @@ def test_recorded_actions_equal_what_env_received():
         return step(action)
 
     env.step = spy
-    ep, _ = record_episode(env, make_expert("pick-and-drop", seed=5), 5)
-    assert np.array_equal(ep["actions"], np.stack(received))
+    ep, _ = record_episode(env, make_expert("pick-and-drop", seed=5), 5, inject_noise)
+    return ep, np.stack(received)
+
+
+def test_recorded_actions_equal_what_env_received():
+    ep, sent = _recorded_and_sent()
+    assert np.array_equal(ep["actions"], sent)
 
 
 def test_injected_noise_moves_the_arm_but_the_labels_stay_the_demonstrators():
-    env = make_env("pick-and-drop")
-    received = []
-    step = env.step
-
-    def spy(action):
-        received.append(np.array(action, np.float32))
-        return step(action)
-
-    env.step = spy
-    ep, _ = record_episode(env, make_expert("pick-and-drop", seed=5), 5, inject_noise=0.01)
-    sent = np.stack(received)
+    ep, sent = _recorded_and_sent(inject_noise=0.01)
     noise = np.random.default_rng([5, 13]).normal(0.0, 0.01, (len(sent), 3))  # the episode's own stream
     assert np.allclose(sent[:, :3] - ep["actions"][:, :3], noise, atol=1e-6)  # executed = recorded + noise
     assert np.array_equal(sent[:, 3], ep["actions"][:, 3])  # the gripper is never noised
