@@ -11,7 +11,8 @@ Same episodes, seeds and protocol as `b2m eval` (``--seed 1`` is disjoint from t
 Outcomes, first match wins:
 - drop: the task is done;
 - grasped, no drop: it held the object but ran out of time (or dropped it outside the bin);
-  ``end`` says which: still held, let go on the table, or let go above it (on the bin's rim);
+  ``end`` says which: still held (with the tip's horizontal distance to the bin's centre), let go on the
+  table, or let go above it (on the bin's rim);
 - closed near / far from the object: the first close came where the env cannot grasp, within
   5 cm of the object (a placement error) or farther (a spurious close; rho_bar at that
   moment is kept, below 0.5 meaning the state looked off the demonstrations);
@@ -48,7 +49,8 @@ def _episode(i: int) -> dict:
         steps.append({"t": t, "ee": info["ee_pos"].copy(), "rel": info["ee_pos"] - info["object_pos"],
                       "close": float(a[3]) >= 0.5 and not forced, "rho_bar": pinfo.get("rho_bar"),
                       "bc": pinfo.get("bc_action"), "rec": pinfo.get("recovery_action"),
-                      "held": bool(info["grasped"]), "object_z": float(info["object_pos"][2])})
+                      "held": bool(info["grasped"]), "object_z": float(info["object_pos"][2]),
+                      "bin_xy": float(np.linalg.norm((info["ee_pos"] - info["target_pos"])[:2]))})
 
     W = rollout._W
     rec = rollout.run_episode(W["cfg"], i, W["agent"], W["env"], on_step=on_step)
@@ -69,6 +71,7 @@ def classify(rec: dict, steps: list[dict]) -> dict:
                       "let go on the table")
         if last["held"]:
             out.update(_tail(steps))
+            out["held_tip_to_bin_xy_cm"] = last["bin_xy"] * 100  # where it ended up holding the cylinder
     elif closes and not object_in_hand(-closes[0]["rel"]):
         d = float(np.linalg.norm(closes[0]["rel"]))
         out["outcome"] = "closed near the object, off it" if d < FAR else "closed far from the object"
@@ -126,6 +129,7 @@ def summarize(eps: list[dict]) -> dict:
     held = [e for e in eps if e.get("end") == "held"]
     if held:
         s["held_last_moved_cm_median"] = float(np.median([e["last_moved_cm"] for e in held]))
+        s["held_tip_to_bin_xy_cm_median"] = float(np.median([e["held_tip_to_bin_xy_cm"] for e in held]))
         withr = [e for e in held if "rho_bar_last_mean" in e]
         if withr:
             s["held_rho_bar_last_median"] = float(np.median([e["rho_bar_last_mean"] for e in withr]))
