@@ -25,6 +25,11 @@ def _check_fraction(name: str, v: float) -> None:
         raise ValueError(f"{name} must be in [0, 1), got {v}")
 
 
+def _check_step_std(name: str, v: float) -> None:
+    if not (math.isfinite(v) and v >= 0):
+        raise ValueError(f"{name} must be a finite std >= 0 (metres per step and axis), got {v}")
+
+
 def to_json_dict(cfg: Any, path: Callable[[Path], str] = str) -> dict[str, Any]:
     """A JSON-ready dict of a config dataclass (paths as ``path(p)``: strings as given by default)."""
 
@@ -75,8 +80,7 @@ class CollectDemosConfig:
             object.__setattr__(self, "episodes", {"pick-and-drop": 120, "push": 60}[self.task])
         if self.episodes < 1:
             raise ValueError(f"--episodes must be >= 1, got {self.episodes}")
-        if not (math.isfinite(self.inject_noise) and self.inject_noise >= 0):
-            raise ValueError(f"--inject-noise must be a finite std >= 0 (metres per step and axis), got {self.inject_noise}")
+        _check_step_std("--inject-noise", self.inject_noise)
         _check_env_fields(self.image_size, self.lag_tau)
         _check_fraction("--valid-fraction", self.valid_fraction)
 
@@ -583,8 +587,7 @@ class EvalConfig:
         check_task(self.task)
         if self.max_episode_steps is not None and self.max_episode_steps < 1:
             raise ValueError(f"--max-episode-steps must be >= 1, got {self.max_episode_steps}")
-        if not (math.isfinite(self.action_noise) and self.action_noise >= 0):
-            raise ValueError(f"--action-noise must be a finite std >= 0 (metres per step and axis), got {self.action_noise}")
+        _check_step_std("--action-noise", self.action_noise)
         if self.gripper_threshold is not None and not 0.0 < self.gripper_threshold < 1.0:
             raise ValueError(f"--gripper-threshold must be in (0, 1), got {self.gripper_threshold}")
         if self.release_threshold is not None and not 0.0 < self.release_threshold < 1.0:

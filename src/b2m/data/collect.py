@@ -9,6 +9,7 @@ from tqdm import tqdm
 
 from b2m.data.dataset import DatasetWriter
 from b2m.envs import TabletopEnv, make_env
+from b2m.envs.tabletop import StepNoise
 from b2m.experts import Expert, ExploreExpert, make_expert
 
 EPISODE_SEED_STRIDE = 100_003  # episode i of a run with seed s uses env seed s * stride + i
@@ -27,7 +28,7 @@ def record_episode(env: TabletopEnv, expert: Expert, seed: int,
     """
     obs, info = env.reset(seed=seed)
     expert.reset(info)
-    rng = np.random.default_rng([seed, 13]) if inject_noise > 0 else None
+    noise = StepNoise(inject_noise, [seed, 13]) if inject_noise > 0 else None
     rec: dict[str, list] = {k: [] for k in ("obs/image", "obs/gripper", "actions", "rewards", "dones",
                                              "states/ee_pos", "states/object_pos")}
     done = False
@@ -37,11 +38,7 @@ def record_episode(env: TabletopEnv, expert: Expert, seed: int,
         rec["obs/gripper"].append(obs["gripper"])
         rec["states/ee_pos"].append(info["ee_pos"])
         rec["states/object_pos"].append(info["object_pos"])
-        executed = action
-        if rng is not None:
-            executed = np.array(action, np.float32, copy=True)
-            executed[:3] += rng.normal(0.0, inject_noise, 3)
-        obs, reward, terminated, truncated, info = env.step(executed)
+        obs, reward, terminated, truncated, info = env.step(action if noise is None else noise(action))
         done = terminated or truncated
         rec["actions"].append(action)
         rec["rewards"].append(reward)

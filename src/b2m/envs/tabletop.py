@@ -32,6 +32,26 @@ _SUBSTEP_CHUNKS = 4  # the tip target is interpolated in this many chunks per st
 _MAX_TRACKING_ERROR = 0.01
 
 
+class StepNoise:
+    """Seeded zero-mean Gaussian noise on the xyz step of actions ([dx, dy, dz, gripper]); the gripper is untouched.
+
+    One draw per call, applied or not, so that the draw of step t depends only on the seed and t: b2m's actuation
+    noise (``b2m eval --action-noise``) and noise injection while collecting (``b2m collect demos --inject-noise``).
+    """
+
+    def __init__(self, std: float, seed: Any) -> None:
+        self.std = std
+        self.rng = np.random.default_rng(seed)
+
+    def __call__(self, action: np.ndarray, apply: bool = True) -> np.ndarray:
+        noise = self.rng.normal(0.0, self.std, 3)
+        if not apply:
+            return action
+        out = np.array(action, np.float32, copy=True)
+        out[:3] += noise
+        return out
+
+
 def object_in_hand(rel: np.ndarray) -> bool:
     """Whether closing now would grasp: ``rel`` is object minus fingertip position (m)."""
     return bool(np.hypot(rel[0], rel[1]) < 0.016 and -0.012 < rel[2] < 0.045)

@@ -23,6 +23,7 @@ from tqdm import tqdm
 
 from b2m.config import EvalConfig, PerturbationConfig, to_json_dict
 from b2m.envs import make_env
+from b2m.envs.tabletop import StepNoise
 
 EVAL_SEED_BASE = 1_000_000
 # the per-step arrays a captured episode keeps, in dataset layout (b2m.data.dataset.EPISODE_KEYS)
@@ -91,7 +92,7 @@ def run_episode(cfg: EvalConfig, i: int, agent=None, env=None, manifold: np.ndar
     seed = eval_seed(cfg.seed, i)
     rng = np.random.default_rng([cfg.seed, i, 7])
     # its own stream, drawn at every step: step t's noise is the same whichever policy acts and whatever came before
-    noise_rng = np.random.default_rng([cfg.seed, i, 13]) if cfg.action_noise > 0 else None
+    noise = StepNoise(cfg.action_noise, [cfg.seed, i, 13]) if cfg.action_noise > 0 else None
     p = cfg.perturbation
     theta = float(rng.uniform(p.theta_low, p.theta_high)) if cfg.condition == "perturbed" else None
     obs, info = env.reset(seed=seed)
@@ -124,11 +125,8 @@ def run_episode(cfg: EvalConfig, i: int, agent=None, env=None, manifold: np.ndar
             a = forced
         elif rho_bar is not None:
             rho_bars.append(rho_bar)
-        if noise_rng is not None:
-            noise = noise_rng.normal(0.0, cfg.action_noise, 3)
-            if forced is None:
-                a = np.array(a, np.float32, copy=True)
-                a[:3] += noise
+        if noise is not None:
+            a = noise(a, apply=forced is None)  # never on the push or the pause
         if record:
             frames.append(obs["image"])
             trace["rho_bar"].append(rho_bar)
