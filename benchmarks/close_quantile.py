@@ -1,7 +1,9 @@
-"""BC's close threshold against drop %: the quantile of p(close) at held-out close moments that calibrates it.
+"""BC's gripper thresholds against drop %: the quantiles of p(close) over held-out frames that calibrate them.
 
     python benchmarks/close_quantile.py --results results --seeds 3 4 \
         --policies bc-pick-and-drop bc-pick-and-drop-seed1 bc-pick-and-drop-shift1 --quantiles 0.25 0.1 0.05
+    python benchmarks/close_quantile.py --sweep release --results results --seeds 3 4 \
+        --policies bc-pick-and-drop bc-pick-and-drop-shift1 --quantiles 0.02 0.05 0.1 0.2
 
 `b2m train policy` places BC's close threshold at the ``--gripper-quantile`` (default 0.1; 0.25 until 2026-12-14,
 moved on this script's measurements; `b2m calibrate policy` recomputes it for a trained run) of
@@ -14,6 +16,13 @@ linear blend) at nominal and under the authors' perturbation, 100 episodes per c
 evaluation seed. Pick the quantile on seeds disjoint from the tables' (0) and the pooled
 rows' (0-2). Writes one eval JSON per cell under <results>/close-quantile/ and a table in
 ``benchmarks/results/close-quantile.{json,md}``.
+
+``--sweep release`` does the same for the release threshold instead (``--release-quantile``,
+default 0.02: the quantile of p(close) over held-out carrying frames, below which the closed
+gripper opens), and ``--sweep open`` the floor under it (``--release-open-quantile``: the
+quantile of p(close) at held-out release moments), each with the run's own other quantiles;
+their cells go to <results>/{release,open}-quantile/ and their tables to
+``benchmarks/results/{release,open}-quantile.{json,md}`` unless ``--out`` is given.
 """
 
 from __future__ import annotations
@@ -33,17 +42,26 @@ from b2m.train.policy import calibrate_gripper, shifted_pairs
 CELLS = {"BC nominal": ("nominal", False), "BC+R nominal": ("nominal", True), "BC+R perturbed": ("perturbed", True)}
 
 
-def thresholds(run: Path, quantiles: list[float]) -> tuple[dict[float, float], float]:
-    """The close threshold that `b2m train policy --gripper-quantile q` would have stored, for each q, and the
-    run's release threshold (which does not depend on q)."""
+SWEPT = {"close": "gripper_quantile", "release": "release_quantile", "open": "release_open_quantile"}
+
+
+def thresholds(run: Path, quantiles: list[float], sweep: str) -> dict[float, tuple[float, float]]:
+    """The (close, release) thresholds that `b2m train policy` would have stored with the quantile ``sweep`` names
+    at q, and the run's own other quantiles, for each q."""
     model, cfg = load_model(run, "policy")
     model.eval()
     with open_dataset(cfg["train"]["data"]) as ds:
         valid = FlatEpisodes.load(ds, ds.valid)
     img, act = shifted_pairs(valid, cfg["train"]["shift_actions"])
+    own = {k: cfg["train"].get(k, 0.0) for k in SWEPT.values()}
+    out = {}
     with torch.no_grad():
-        close = {q: calibrate_gripper(model, valid, img, act, q)["gripper_threshold"] for q in quantiles}
-    return close, cfg["calibration"]["release_threshold"]
+        for q in quantiles:
+            qs = {**own, SWEPT[sweep]: q}
+            c = calibrate_gripper(model, valid, img, act, qs["gripper_quantile"], qs["release_quantile"],
+                                  qs["release_open_quantile"])
+            out[q] = (c["gripper_threshold"], c["release_threshold"])
+    return out
 
 
 def main() -> None:
@@ -55,15 +73,17 @@ def main() -> None:
     p.add_argument("--cells", nargs="+", default=list(CELLS), choices=list(CELLS))
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--out", type=Path, default=Path("benchmarks/results/close-quantile"))
+    p.add_argument("--sweep", default="close", choices=list(SWEPT),
+                   help="which quantile to sweep: --gripper-quantile, --release-quantile or --release-open-quantile")
+    p.add_argument("--out", type=Path, default=None, help="default: benchmarks/results/{close,release}-quantile")
     a = p.parse_args()
-    runs, out_dir = a.results / "runs", a.results / "close-quantile"
+    a.out = a.out or Path(f"benchmarks/results/{a.sweep}-quantile")
+    runs, out_dir = a.results / "runs", a.results / f"{a.sweep}-quantile"
     rec = {"encoder": runs / "encoder", "density": runs / "density-pick-and-drop"}
     rows = []
     with EvalPool(a.workers) as pool:
         for name in a.policies:
-            close, release = thresholds(runs / name, a.quantiles)
-            for q, t in close.items():
+            for q, (t, release) in thresholds(runs / name, a.quantiles, a.sweep).items():
                 for cell in a.cells:
                     condition, with_recovery = CELLS[cell]
                     k = n = 0
@@ -78,15 +98,16 @@ def main() -> None:
                     lo, hi = wilson(k, n)
                     rows.append({"policy": name, "quantile": q, "threshold": t, "release_threshold": release, "cell": cell, "seeds": a.seeds,
                                  "successes": k, "episodes": n, "rate": k / n, "ci95": [lo, hi]})
-                    print(f"{name} q={q:g} (threshold {t:.3f}) {cell}: {100 * k / n:.1f}% [{100 * lo:.0f}, "
+                    print(f"{name} {a.sweep} q={q:g} (close {t:.3f}, release {release:.3f}) {cell}: {100 * k / n:.1f}% [{100 * lo:.0f}, "
                           f"{100 * hi:.0f}]", flush=True)
-    write_json(a.out.with_suffix(".json"), {"seeds": a.seeds, "episodes_per_seed": a.episodes, "rows": rows})
-    lines = [f"| BC run | quantile (threshold) | {' | '.join(a.cells)} |", "|---|---|" + "---|" * len(a.cells)]
+    write_json(a.out.with_suffix(".json"), {"sweep": a.sweep, "seeds": a.seeds, "episodes_per_seed": a.episodes, "rows": rows})
+    lines = [f"| BC run | {a.sweep} quantile (close / release threshold) | {' | '.join(a.cells)} |", "|---|---|" + "---|" * len(a.cells)]
     for name in a.policies:
         for q in a.quantiles:
             rs = [r for r in rows if r["policy"] == name and r["quantile"] == q]
             cells = [f"{100 * r['rate']:.1f} [{100 * r['ci95'][0]:.0f}, {100 * r['ci95'][1]:.0f}]" for r in rs]
-            lines.append(f"| {name} | {q:g} ({rs[0]['threshold']:.3f}) | {' | '.join(cells)} |")
+            lines.append(f"| {name} | {q:g} ({rs[0]['threshold']:.3f} / {rs[0]['release_threshold']:.3f}) | "
+                         f"{' | '.join(cells)} |")
     text = f"Drop %, pooled over evaluation seeds {a.seeds}, {a.episodes} episodes each\n\n" + "\n".join(lines) + "\n"
     write_text(a.out.with_suffix(".md"), text)
     print(text)

@@ -228,6 +228,11 @@ def test_gripper_calibration_uses_close_moments_and_carrying_frames():
     assert c["close_moments"] == 4 and c["carry_frames"] == 8 and c["release_moments"] == 4
     assert np.isclose(c["gripper_threshold"], np.quantile(p[3::8], 0.25), atol=1e-6)
     assert np.isclose(c["release_threshold"], np.quantile(carrying, 0.1), atol=1e-6)
+    # the release moments (step 6) set a floor under the carrying frames' quantile
+    floor = calibrate_gripper(bc, eps, vi, va, q=0.25, release_q=0.1, open_q=0.9)
+    assert np.isclose(floor["release_open_threshold"], np.quantile(p[6::8], 0.9), atol=1e-6)
+    assert floor["release_threshold"] == max(floor["release_open_threshold"], c["release_threshold"])
+    assert c["release_open_threshold"] == 0.0 and c["release_carry_threshold"] == c["release_threshold"]
     one = calibrate_gripper(bc, eps, vi, va, q=0.25, release_q=0.0)
     assert one["release_threshold"] == one["gripper_threshold"]
     held = FlatEpisodes(**{**eps.__dict__, "gripper": torch.ones(32, 1), "actions": torch.ones(32, 4)})

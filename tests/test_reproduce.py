@@ -133,6 +133,12 @@ def test_a_stage_that_differs_only_in_calibration_is_recalibrated_not_retrained(
     assert not pl.made_by_recalibratable(run, other, (), {"hash": pl.stage_hash(first, ())}, fields)
     assert pl.made_by_recalibratable(run, other, (), {"hash": pl.stage_hash(first, ()),
                                                       "calibration_fields": {"calibration_quantile": 0.05}}, fields)
+    # A calibration field added since the marker was written counts as its hash-neutral value (what runs made
+    # before it did), so setting it recalibrates an older run instead of retraining it.
+    policy = C.TrainPolicyConfig(out=run, release_open_quantile=0.0)
+    fields = ("gripper_quantile", "release_quantile", "release_open_quantile")
+    older = {"hash": pl.stage_hash(policy, ()), "calibration_fields": {"gripper_quantile": 0.1, "release_quantile": 0.02}}
+    assert pl.made_by_recalibratable(run, replace(policy, release_open_quantile=0.75), (), older, fields)
 
 
 def test_a_stage_reruns_when_its_input_was_remade_and_refuses_an_output_changed_by_hand(tmp_path):

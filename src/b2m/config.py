@@ -251,6 +251,9 @@ class TrainPolicyConfig:
     release_quantile: float = 0.02
     """Calibrate the release threshold (used while the gripper is closed) as this quantile of p(close) over held-out
     carrying frames; 0 uses the close threshold for both."""
+    release_open_quantile: float = 0.0
+    """Raise the release threshold to at least this quantile of p(close) at the held-out release moments (closed,
+    and the label opens), so that this fraction of them would open; 0: off (the carrying frames alone)."""
     ema_decay: float = 0.0
     """Validate and save an exponential moving average of the weights with this decay (e.g. 0.999; 0: off, the
     default, and the paper's). Training itself is unchanged. 0.999 measured 2-4 points better at nominal and 6 worse
@@ -285,6 +288,7 @@ class TrainPolicyConfig:
             raise ValueError(f"--gripper-quantile must be in [0, 1), got {self.gripper_quantile}")
         if not 0.0 <= self.release_quantile < 1.0:
             raise ValueError(f"--release-quantile must be in [0, 1), got {self.release_quantile}")
+        _check_fraction("--release-open-quantile", self.release_open_quantile)
         if not 0.0 <= self.ema_decay < 1.0:
             raise ValueError(f"--ema-decay must be in [0, 1) (0: off; typical 0.99-0.9999), got {self.ema_decay}")
 
@@ -402,10 +406,13 @@ class CalibratePolicyConfig:
     """As `b2m train policy --gripper-quantile` (default: that command's)."""
     release_quantile: float = TrainPolicyConfig.release_quantile
     """As `b2m train policy --release-quantile` (default: that command's)."""
+    release_open_quantile: float = TrainPolicyConfig.release_open_quantile
+    """As `b2m train policy --release-open-quantile` (default: that command's)."""
 
     def __post_init__(self) -> None:
         _check_fraction("--gripper-quantile", self.gripper_quantile)
         _check_fraction("--release-quantile", self.release_quantile)
+        _check_fraction("--release-open-quantile", self.release_open_quantile)
 
 
 @dataclass(frozen=True)

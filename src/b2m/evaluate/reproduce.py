@@ -100,6 +100,7 @@ PRESETS = {
 # A dotted name is a field of a nested config (EvalConfig.perturbation).
 HASH_NEUTRAL: dict[tuple[str, str], Any] = {("TrainEncoderConfig", "augment_shift"): 0,
                                              ("TrainPolicyConfig", "ema_decay"): 0.0,
+                                             ("TrainPolicyConfig", "release_open_quantile"): 0.0,
                                              ("EvalConfig", "gate_hysteresis"): 0.0,
                                              ("EvalConfig", "action_noise"): 0.0,
                                              ("CollectDemosConfig", "inject_noise"): 0.0,
@@ -250,6 +251,8 @@ class Pipeline:
             return True
         try:
             was = done.get("calibration_fields") or json.loads((run / "config.json").read_text()).get("train", {})
+            # a field added since the run was made had, by then, the value that keeps it out of the hash
+            was = {name: v for (kind, name), v in HASH_NEUTRAL.items() if kind == type(cfg).__name__} | was
             return "hash" in done and done["hash"] == self.stage_hash(replace(cfg, **{f: was[f] for f in fields}), deps)
         except (OSError, ValueError, KeyError, TypeError):  # no such run, or one from before those fields
             return False
@@ -315,10 +318,11 @@ class Pipeline:
                 pc = C.TrainPolicyConfig(data=d / f"{task}.hdf5", out=r / name, steps=p.policy_steps, shift_actions=k,
                                          backbone=p.policy_backbone, precision=p.policy_precision, **close_q, **common)
                 again = C.CalibratePolicyConfig(run=pc.out, data=pc.data, gripper_quantile=pc.gripper_quantile,
-                                                release_quantile=pc.release_quantile)
+                                                release_quantile=pc.release_quantile,
+                                                release_open_quantile=pc.release_open_quantile)
                 self.stage(f"train {name}", pc.out / "model.safetensors", pc, lambda pc=pc: policy.run(pc),
                            (f"collect {task}",),
-                           (("gripper_quantile", "release_quantile"), lambda c=again: policy.recalibrate(c)),
+                           (("gripper_quantile", "release_quantile", "release_open_quantile"), lambda c=again: policy.recalibrate(c)),
                            resume=lambda pc=pc: policy.run(resumed(pc)))
             members = []
             for k in range(p.density_seeds):

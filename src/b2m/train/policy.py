@@ -66,7 +66,8 @@ def run(cfg: TrainPolicyConfig) -> dict[str, Any]:
     metrics = fit(loop, cfg.out, cfg.steps, cfg.lr, cfg.eval_every, cfg.resume, desc=f"train policy ({cfg.backbone})",
                   precision=cfg.precision, ema_decay=cfg.ema_decay)
     best, _ = load_model(cfg.out, "policy")
-    calib = calibrate_gripper(best, valid, vi, va, cfg.gripper_quantile, cfg.release_quantile)  # type: ignore[arg-type]
+    calib = calibrate_gripper(best, valid, vi, va, cfg.gripper_quantile, cfg.release_quantile,  # type: ignore[arg-type]
+                              cfg.release_open_quantile)
     write_calibration(cfg.out, "policy", calib)
     print(f"policy: best valid loss {metrics['best_valid']:.4f} at step {metrics['best_step']} "
           f"({metrics['train_time_s']:.0f} s); {describe(calib)}")
@@ -75,7 +76,8 @@ def run(cfg: TrainPolicyConfig) -> dict[str, Any]:
 
 def describe(calib: dict[str, Any]) -> str:
     return (f"close threshold {calib['gripper_threshold']:.3f} from {calib['close_moments']} held-out close moments, "
-            f"release threshold {calib['release_threshold']:.3f} from {calib['carry_frames']} carrying frames")
+            f"release threshold {calib['release_threshold']:.3f} from {calib['carry_frames']} carrying frames"
+            f" and {calib['release_moments']} release moments")
 
 
 def recalibrate(cfg: CalibratePolicyConfig) -> dict[str, Any]:
@@ -85,17 +87,19 @@ def recalibrate(cfg: CalibratePolicyConfig) -> dict[str, Any]:
 
     def compute(split: Split) -> dict[str, Any]:
         vi, va = shifted_pairs(split.valid, int(run_cfg.get("train", {}).get("shift_actions", 0)))
-        return calibrate_gripper(model, split.valid, vi, va, cfg.gripper_quantile, cfg.release_quantile)  # type: ignore[arg-type]
+        return calibrate_gripper(model, split.valid, vi, va, cfg.gripper_quantile,  # type: ignore[arg-type]
+                                 cfg.release_quantile, cfg.release_open_quantile)
 
     calib = recalibrate_run(cfg.run, "policy", cfg.data, {"gripper_quantile": cfg.gripper_quantile,
-                                                          "release_quantile": cfg.release_quantile}, compute)
+                                                          "release_quantile": cfg.release_quantile,
+                                                          "release_open_quantile": cfg.release_open_quantile}, compute)
     print(f"{cfg.run}: {describe(calib)}")
     return calib
 
 
 @torch.no_grad()
 def calibrate_gripper(model: BCPolicy, valid: FlatEpisodes, img: np.ndarray, act: np.ndarray, q: float,
-                      release_q: float = 0.0) -> dict[str, Any]:
+                      release_q: float = 0.0, open_q: float = 0.0) -> dict[str, Any]:
     """The probabilities at which the policy commands "close" and, once closed, "open".
 
     A demonstration closes the gripper once, at the bottom of its descent, after several
@@ -112,21 +116,31 @@ def calibrate_gripper(model: BCPolicy, valid: FlatEpisodes, img: np.ndarray, act
     BC's p(close) over the bin (0.11 for some seeds) never opened there; the release
     moments themselves are a worse guide, since in closed loop, and with shifted actions
     most of all, p(close) over the bin stays well above its value on the demonstrations.
-    release_q = 0, or data that never release (push), use the close threshold for both.
+    They do set a floor, though: the threshold is raised to at least the ``open_q``-quantile
+    of p(close) at the held-out release moments (closed, and the label opens), so that that
+    fraction of them would open. A BC trained on noisy (DART) demonstrations releases with
+    p(close) near 0.7 (the median of its release moments), so the carrying frames alone put
+    its threshold under that, and it carried the cylinder to the bin and held it there.
+    open_q = 0 leaves the carrying frames alone to decide. release_q = 0, or data that never
+    release (push), use the close threshold for both.
     """
     def p_close(mask: torch.Tensor) -> np.ndarray:
         i = img[mask.numpy()]
         return model.to_action(model(valid.to_float(i), valid.gripper[i]))[:, 3].numpy()
 
     closed_in, close_label = valid.gripper[img, 0] >= 0.5, valid.actions[act, 3] >= 0.5
-    closes, carries = ~closed_in & close_label, closed_in & close_label
-    n, n_carry, n_rel = int(closes.sum()), int(carries.sum()), int((closed_in & ~close_label).sum())
+    closes, carries, releases = ~closed_in & close_label, closed_in & close_label, closed_in & ~close_label
+    n, n_carry, n_rel = int(closes.sum()), int(carries.sum()), int(releases.sum())
     out: dict[str, Any] = {"gripper_threshold": 0.5, "gripper_quantile": q, "close_moments": n,
-                           "release_quantile": release_q, "carry_frames": n_carry, "release_moments": n_rel}
+                           "release_quantile": release_q, "release_open_quantile": open_q, "carry_frames": n_carry,
+                           "release_moments": n_rel}
     if q > 0 and n > 0:
         p = p_close(closes)
         out.update(gripper_threshold=float(np.quantile(p, q)), p_close_median=float(np.median(p)))
     out["release_threshold"] = out["gripper_threshold"]
     if release_q > 0 and n_carry > 0 and n_rel > 0:
-        out["release_threshold"] = float(np.quantile(p_close(carries), release_q))
+        carry_t = float(np.quantile(p_close(carries), release_q))
+        open_t = float(np.quantile(p_close(releases), open_q)) if open_q > 0 else 0.0
+        out.update(release_threshold=max(carry_t, open_t), release_carry_threshold=carry_t,
+                   release_open_threshold=open_t)
     return out
