@@ -11,7 +11,8 @@ every xyz step the policy (or the demonstrator) sends. The noise of step t depen
 Each cell is one ``b2m eval`` (100 episodes, ``--condition nominal`` unless given) on the trained
 runs of a ``b2m reproduce`` folder, for each task, each noise level, each row and each evaluation
 seed; the cells are pooled over the seeds with a 95% Wilson interval. A cell whose eval JSON already
-holds the same config is read, not rerun (``--force`` reruns it), so an interrupted sweep resumes. At noise 0 and seed 0 the
+holds the same config, and is newer than its BC run's config.json (which a recalibration rewrites), is read, not
+rerun (``--force`` reruns it), so an interrupted sweep resumes. At noise 0 and seed 0 the
 cells are the tables' (the same configs). Rows: BC alone, BC+R (the paper's method: linear blend,
 the authors' gate), BC+R with b2m's gate window (``--gate-persist 3``), BC+R with b2m's tangent
 blend, and the scripted demonstrator. Eval JSONs go to ``<results>/action-noise/``; the pooled
@@ -61,9 +62,13 @@ def cell_config(runs: Path, task: str, row: str, noise: float, seed: int, a: arg
 
 
 def done(cfg: EvalConfig) -> dict | None:
-    """The summary of an earlier run of exactly this cell (same config), or None: an interrupted sweep resumes."""
+    """The summary of an earlier run of exactly this cell (same config), or None: an interrupted sweep resumes.
+
+    A cell written before its BC run's config.json (recalibrated since, say by `b2m calibrate policy`) is rerun."""
     try:
         s = json.loads(Path(cfg.out).read_text())
+        if cfg.policy is not None and Path(cfg.out).stat().st_mtime < (Path(cfg.policy) / "config.json").stat().st_mtime:
+            return None
     except (OSError, ValueError):
         return None
     return s if s.get("config") == json.loads(json.dumps(to_json_dict(cfg), default=str)) else None

@@ -251,9 +251,12 @@ class TrainPolicyConfig:
     release_quantile: float = 0.02
     """Calibrate the release threshold (used while the gripper is closed) as this quantile of p(close) over held-out
     carrying frames; 0 uses the close threshold for both."""
-    release_open_quantile: float = 0.0
+    release_open_quantile: float = 0.75
     """Raise the release threshold to at least this quantile of p(close) at the held-out release moments (closed,
-    and the label opens), so that this fraction of them would open; 0: off (the carrying frames alone)."""
+    and the label opens), so that this fraction of them would open; 0: off (the carrying frames alone, the default
+    until 2026-12-15). 0.75 left the tables' BCs as they were and raised a BC trained on noise-injected (DART)
+    demonstrations from 63.5% to 92.5% at nominal, on evaluation seeds 3 and 4 (benchmarks/close_quantile.py
+    --sweep open; docs/results.md, "How the defaults were chosen")."""
     ema_decay: float = 0.0
     """Validate and save an exponential moving average of the weights with this decay (e.g. 0.999; 0: off, the
     default, and the paper's). Training itself is unchanged. 0.999 measured 2-4 points better at nominal and 6 worse
