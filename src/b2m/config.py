@@ -287,10 +287,8 @@ class TrainPolicyConfig:
             raise ValueError(f"--gripper-loss must be 'bce' or 'mse', got {self.gripper_loss!r}")
         if self.augment_shift < 0:
             raise ValueError(f"--augment-shift must be >= 0, got {self.augment_shift}")
-        if not 0.0 <= self.gripper_quantile < 1.0:
-            raise ValueError(f"--gripper-quantile must be in [0, 1), got {self.gripper_quantile}")
-        if not 0.0 <= self.release_quantile < 1.0:
-            raise ValueError(f"--release-quantile must be in [0, 1), got {self.release_quantile}")
+        _check_fraction("--gripper-quantile", self.gripper_quantile)
+        _check_fraction("--release-quantile", self.release_quantile)
         _check_fraction("--release-open-quantile", self.release_open_quantile)
         if not 0.0 <= self.ema_decay < 1.0:
             raise ValueError(f"--ema-decay must be in [0, 1) (0: off; typical 0.99-0.9999), got {self.ema_decay}")

@@ -322,7 +322,8 @@ class Pipeline:
                                                 release_open_quantile=pc.release_open_quantile)
                 self.stage(f"train {name}", pc.out / "model.safetensors", pc, lambda pc=pc: policy.run(pc),
                            (f"collect {task}",),
-                           (("gripper_quantile", "release_quantile", "release_open_quantile"), lambda c=again: policy.recalibrate(c)),
+                           (("gripper_quantile", "release_quantile", "release_open_quantile"),
+                            lambda c=again: policy.recalibrate(c)),
                            resume=lambda pc=pc: policy.run(resumed(pc)))
             members = []
             for k in range(p.density_seeds):

@@ -117,8 +117,8 @@ def calibrate_gripper(model: BCPolicy, valid: FlatEpisodes, img: np.ndarray, act
     moments themselves are a worse guide, since in closed loop, and with shifted actions
     most of all, p(close) over the bin stays well above its value on the demonstrations.
     They do set a floor, though: the threshold is raised to at least the ``open_q``-quantile
-    of p(close) at the held-out release moments (closed, and the label opens), so that that
-    fraction of them would open. A BC trained on noisy (DART) demonstrations releases with
+    of p(close) at the held-out release moments (closed, and the label opens), so that at least
+    this fraction of them would open. A BC trained on noisy (DART) demonstrations releases with
     p(close) near 0.7 (the median of its release moments), so the carrying frames alone put
     its threshold under that, and it carried the cylinder to the bin and held it there.
     open_q = 0 leaves the carrying frames alone to decide. release_q = 0, or data that never
