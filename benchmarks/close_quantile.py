@@ -75,7 +75,7 @@ def main() -> None:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--sweep", default="close", choices=list(SWEPT),
                    help="which quantile to sweep: --gripper-quantile, --release-quantile or --release-open-quantile")
-    p.add_argument("--out", type=Path, default=None, help="default: benchmarks/results/{close,release}-quantile")
+    p.add_argument("--out", type=Path, default=None, help="default: benchmarks/results/<sweep>-quantile")
     a = p.parse_args()
     a.out = a.out or Path(f"benchmarks/results/{a.sweep}-quantile")
     runs, out_dir = a.results / "runs", a.results / f"{a.sweep}-quantile"
@@ -98,8 +98,8 @@ def main() -> None:
                     lo, hi = wilson(k, n)
                     rows.append({"policy": name, "quantile": q, "threshold": t, "release_threshold": release, "cell": cell, "seeds": a.seeds,
                                  "successes": k, "episodes": n, "rate": k / n, "ci95": [lo, hi]})
-                    print(f"{name} {a.sweep} q={q:g} (close {t:.3f}, release {release:.3f}) {cell}: {100 * k / n:.1f}% [{100 * lo:.0f}, "
-                          f"{100 * hi:.0f}]", flush=True)
+                    print(f"{name} {a.sweep} q={q:g} (close {t:.3f}, release {release:.3f}) {cell}: "
+                          f"{100 * k / n:.1f}% [{100 * lo:.0f}, {100 * hi:.0f}]", flush=True)
     write_json(a.out.with_suffix(".json"), {"sweep": a.sweep, "seeds": a.seeds, "episodes_per_seed": a.episodes, "rows": rows})
     lines = [f"| BC run | {a.sweep} quantile (close / release threshold) | {' | '.join(a.cells)} |", "|---|---|" + "---|" * len(a.cells)]
     for name in a.policies:
