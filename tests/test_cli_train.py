@@ -238,6 +238,10 @@ def test_threshold_overrides_follow_the_documented_rule(runs):
     assert (one.gripper_threshold, one.release_threshold) == (0.3, 0.3)
     both = b2m.load_policy(bc, gripper_threshold=0.3, release_threshold=0.6)
     assert (both.gripper_threshold, both.release_threshold) == (0.3, 0.6)
+    from b2m.recovery.policy import gripper_thresholds  # what `b2m eval` records in its summary
+    cfg = json.loads((bc / "config.json").read_text())
+    assert gripper_thresholds(cfg) == (default.gripper_threshold, default.release_threshold)
+    assert gripper_thresholds(cfg, 0.3) == (0.3, 0.3) and gripper_thresholds(cfg, 0.3, 0.6) == (0.3, 0.6)
 
 
 def test_recovery_on_any_base_policy_matches_the_augmented_bc(runs):

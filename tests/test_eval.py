@@ -82,6 +82,8 @@ def test_eval_cli_each_condition(trained, tmp_path, condition):
     lo, hi = s["rates"]["drop"]["ci95"]
     assert 0 <= lo <= s["rates"]["drop"]["rate"] <= hi <= 1
     assert "rho_bar" in s
+    calib = json.loads((bc / "config.json").read_text())["calibration"]  # the file says which thresholds it ran with
+    assert s["gripper_thresholds"] == {"close": calib["gripper_threshold"], "release": calib["release_threshold"]}
     recs = [json.loads(line) for line in out.with_suffix(".jsonl").read_text().splitlines()]
     assert len(recs) == 2 and all({"seed", "length", "grasp_success", "drop_success"} <= set(r) for r in recs)
     if condition == "perturbed":

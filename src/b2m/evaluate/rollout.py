@@ -372,6 +372,13 @@ def evaluate(cfg: EvalConfig, manifold: np.ndarray | None = None,
         print(f"warning: --perturbation.trigger {cfg.perturbation.trigger}: none of the {len(records)} episodes "
               "grasped the object, so none was pushed and this 'perturbed' cell is a nominal one", file=sys.stderr)
     summary["solved_seeds_list"] = [r["seed"] for r in records if r["success"]]
+    if cfg.policy is not None:  # the thresholds it ran with, which the BC run's calibration supplies when not given
+        from b2m.models.checkpoint import read_run_config
+        from b2m.recovery.policy import gripper_thresholds
+
+        close, release = gripper_thresholds(read_run_config(cfg.policy, "policy"), cfg.gripper_threshold,
+                                            cfg.release_threshold)
+        summary["gripper_thresholds"] = {"close": close, "release": release}
     summary["config"] = to_json_dict(cfg)
     out = Path(cfg.out)
     out.parent.mkdir(parents=True, exist_ok=True)

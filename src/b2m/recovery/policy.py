@@ -395,6 +395,17 @@ def require_fitted_to(encoder: str | Path, density: str | Path, density_cfg: dic
                        f"(it names {density_cfg.get('encoder_run')}); pass that encoder, or retrain the density")
 
 
+def gripper_thresholds(policy_cfg: dict[str, Any], gripper_threshold: float | None = None,
+                       release_threshold: float | None = None) -> tuple[float, float]:
+    """The (close, release) thresholds that :func:`load_policy` gives a policy run with this config.json."""
+    calib = policy_cfg.get("calibration", {})
+    if gripper_threshold is None:
+        gripper_threshold = float(calib.get("gripper_threshold", 0.5))
+        if release_threshold is None:
+            release_threshold = calib.get("release_threshold")
+    return gripper_threshold, float(gripper_threshold if release_threshold is None else release_threshold)
+
+
 def load_policy(run_dir: str | Path, encoder: str | Path | None = None, density: str | Path | None = None,
                 recovery: RecoveryConfig = RecoveryConfig(), gate: GateConfig = GateConfig(),
                 gripper_threshold: float | None = None, release_threshold: float | None = None) -> BCAgent:
@@ -405,11 +416,7 @@ def load_policy(run_dir: str | Path, encoder: str | Path | None = None, density:
     before release thresholds existed, and when only ``gripper_threshold`` is given).
     """
     bc, bcfg = load_model(run_dir, "policy")
-    calib = bcfg.get("calibration", {})
-    if gripper_threshold is None:
-        gripper_threshold = float(calib.get("gripper_threshold", 0.5))
-        if release_threshold is None:
-            release_threshold = calib.get("release_threshold")
+    gripper_threshold, release_threshold = gripper_thresholds(bcfg, gripper_threshold, release_threshold)
     if (encoder is None) != (density is None):
         raise ValueError("pass both encoder and density run folders for BC+recovery, or neither for plain BC")
     if encoder is None:
