@@ -32,7 +32,7 @@ from pathlib import Path
 
 import torch
 
-from b2m.config import EvalConfig
+from b2m.config import GRIPPER_QUANTILES, EvalConfig
 from b2m.data import open_dataset
 from b2m.data.arrays import FlatEpisodes
 from b2m.evaluate.rollout import EvalPool, evaluate, wilson
@@ -42,7 +42,7 @@ from b2m.train.policy import calibrate_gripper, shifted_pairs
 CELLS = {"BC nominal": ("nominal", False), "BC+R nominal": ("nominal", True), "BC+R perturbed": ("perturbed", True)}
 
 
-SWEPT = {"close": "gripper_quantile", "release": "release_quantile", "open": "release_open_quantile"}
+SWEPT = dict(zip(("close", "release", "open"), GRIPPER_QUANTILES))  # --sweep name: the quantile it sweeps
 
 
 def thresholds(run: Path, quantiles: list[float], sweep: str) -> dict[float, tuple[float, float]]:

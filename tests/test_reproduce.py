@@ -136,7 +136,7 @@ def test_a_stage_that_differs_only_in_calibration_is_recalibrated_not_retrained(
     # A calibration field added since the marker was written counts as its hash-neutral value (what runs made
     # before it did), so setting it recalibrates an older run instead of retraining it.
     policy = C.TrainPolicyConfig(out=run, release_open_quantile=0.0)
-    fields = ("gripper_quantile", "release_quantile", "release_open_quantile")
+    fields = C.GRIPPER_QUANTILES
     older = {"hash": pl.stage_hash(policy, ()), "calibration_fields": {"gripper_quantile": 0.1, "release_quantile": 0.02}}
     assert pl.made_by_recalibratable(run, replace(policy, release_open_quantile=0.75), (), older, fields)
 

@@ -20,6 +20,11 @@ def _check_env_fields(image_size: int, lag_tau: float) -> None:
         raise ValueError(f"--lag-tau must be >= 0, got {lag_tau}")
 
 
+# The calibration quantiles of a BC run: `b2m calibrate policy` recomputes its thresholds at other values of
+# these without retraining (fields of both TrainPolicyConfig and CalibratePolicyConfig).
+GRIPPER_QUANTILES = ("gripper_quantile", "release_quantile", "release_open_quantile")
+
+
 def _check_fraction(name: str, v: float) -> None:
     if not 0 <= v < 1:
         raise ValueError(f"{name} must be in [0, 1), got {v}")

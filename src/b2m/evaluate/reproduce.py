@@ -317,13 +317,11 @@ class Pipeline:
                 name = f"bc-{task}" + ("-shift1" if k else "")
                 pc = C.TrainPolicyConfig(data=d / f"{task}.hdf5", out=r / name, steps=p.policy_steps, shift_actions=k,
                                          backbone=p.policy_backbone, precision=p.policy_precision, **close_q, **common)
-                again = C.CalibratePolicyConfig(run=pc.out, data=pc.data, gripper_quantile=pc.gripper_quantile,
-                                                release_quantile=pc.release_quantile,
-                                                release_open_quantile=pc.release_open_quantile)
+                again = C.CalibratePolicyConfig(run=pc.out, data=pc.data,
+                                                **{f: getattr(pc, f) for f in C.GRIPPER_QUANTILES})
                 self.stage(f"train {name}", pc.out / "model.safetensors", pc, lambda pc=pc: policy.run(pc),
                            (f"collect {task}",),
-                           (("gripper_quantile", "release_quantile", "release_open_quantile"),
-                            lambda c=again: policy.recalibrate(c)),
+                           (C.GRIPPER_QUANTILES, lambda c=again: policy.recalibrate(c)),
                            resume=lambda pc=pc: policy.run(resumed(pc)))
             members = []
             for k in range(p.density_seeds):

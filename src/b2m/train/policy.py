@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from b2m.config import CalibratePolicyConfig, TrainPolicyConfig, to_json_dict
+from b2m.config import GRIPPER_QUANTILES, CalibratePolicyConfig, TrainPolicyConfig, to_json_dict
 from b2m.data.arrays import FlatEpisodes
 from b2m.models.checkpoint import load_model
 from b2m.models.policy import BCPolicy, PolicyConfig, bc_loss, read_torchvision_weights
@@ -90,9 +90,7 @@ def recalibrate(cfg: CalibratePolicyConfig) -> dict[str, Any]:
         return calibrate_gripper(model, split.valid, vi, va, cfg.gripper_quantile,  # type: ignore[arg-type]
                                  cfg.release_quantile, cfg.release_open_quantile)
 
-    calib = recalibrate_run(cfg.run, "policy", cfg.data, {"gripper_quantile": cfg.gripper_quantile,
-                                                          "release_quantile": cfg.release_quantile,
-                                                          "release_open_quantile": cfg.release_open_quantile}, compute)
+    calib = recalibrate_run(cfg.run, "policy", cfg.data, {f: getattr(cfg, f) for f in GRIPPER_QUANTILES}, compute)
     print(f"{cfg.run}: {describe(calib)}")
     return calib
 
