@@ -16,12 +16,13 @@ rerun (``--force`` reruns it), so an interrupted sweep resumes. At noise 0 and s
 cells are the tables' (the same configs). Rows: BC alone, BC+R (the paper's method: linear blend,
 the authors' gate), BC+R with b2m's gate window (``--gate-persist 3``), BC+R with b2m's tangent
 blend, and the scripted demonstrator. Eval JSONs go to ``<results>/action-noise/``; the pooled
-table and plot to ``benchmarks/results/action-noise[-perturbed][-POLICY].{json,md,png}``.
+table and plot to ``benchmarks/results/action-noise[-perturbed][-POLICY][-DENSITY].{json,md,png}``.
 
     python benchmarks/action_noise.py --results results --tasks pick-and-drop --policy bc-pick-and-drop-inject1cm
 
 evaluates another BC run of the one task given instead, e.g. one trained on ``b2m collect demos --inject-noise``
-data (DART), with the same encoder and density.
+data (DART), with the same encoder and density; ``--density density-pick-and-drop-inject1cm`` swaps the
+density too (one trained on that BC's data, say), and names the BC+R cells and the outputs after it.
 """
 
 from __future__ import annotations
@@ -54,7 +55,7 @@ def cell_config(runs: Path, task: str, row: str, noise: float, seed: int, a: arg
     policy = a.policy or policy
     kw = dict(ROWS[row])
     if kw.pop("recovery", False):
-        kw |= {"encoder": runs / "encoder", "density": runs / density}
+        kw |= {"encoder": runs / "encoder", "density": runs / (a.density or density)}
     if not kw.get("expert"):
         kw["policy"] = runs / policy
     return EvalConfig(task=task, condition=a.condition, episodes=a.episodes, seed=seed, workers=a.workers,
@@ -88,6 +89,8 @@ def sweep(a: argparse.Namespace, pool: EvalPool) -> list[dict]:
                     tag = f"{task}-{a.condition}-{row.replace('+', 'p').replace(' ', '-')}-n{noise:g}-s{seed}"
                     if a.policy and row != "demonstrator":
                         tag = f"{a.policy}-{tag}"
+                    if a.density and row.startswith("BC+R"):
+                        tag = f"{a.density}-{tag}"
                     cfg = cell_config(runs, task, row, noise, seed, a, evals / f"{tag}.json")
                     s = done(cfg) if not a.force else None
                     if s is None:
@@ -191,11 +194,16 @@ def main() -> None:
     p.add_argument("--policy", default=None,
                    help="another BC run under <results>/runs for the one task of --tasks (e.g. one trained on "
                         "--inject-noise data); its cells and outputs are named after it")
+    p.add_argument("--density", default=None,
+                   help="another density run under <results>/runs for the one task of --tasks (e.g. one trained on "
+                        "the BC's own --inject-noise data); the BC+R cells and the outputs are named after it")
     a = p.parse_args()
-    if a.policy and len(a.tasks) != 1:
-        p.error("--policy names one task's BC run: pass a single --tasks")
+    for flag in ("policy", "density"):
+        if getattr(a, flag) and len(a.tasks) != 1:
+            p.error(f"--{flag} names one task's run: pass a single --tasks")
     a.out_dir.mkdir(parents=True, exist_ok=True)
-    name = "action-noise" + ("" if a.condition == "nominal" else f"-{a.condition}") + (f"-{a.policy}" if a.policy else "")
+    name = ("action-noise" + ("" if a.condition == "nominal" else f"-{a.condition}") + (f"-{a.policy}" if a.policy else "")
+            + (f"-{a.density}" if a.density else ""))
     with EvalPool(a.workers) as pool:  # one set of workers for every cell
         pooled = sweep(a, pool)
     if "BC" in a.rows:
