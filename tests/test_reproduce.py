@@ -75,6 +75,42 @@ def test_reproduce_with_a_density_ensemble_and_the_tangent_blend(tmp_path, monke
     assert "the best 2 of 3 density seeds by valid NLL" in (out / "results.md").read_text()
 
 
+def test_reproduce_with_bcs_on_noise_injected_demonstrations(tmp_path, monkeypatch):
+    from dataclasses import replace
+
+    from b2m.data import open_dataset
+    from b2m.evaluate import reproduce
+
+    # the smoke preset with paper-dart's BC data: BCs on DART demonstrations, the density on the clean ones
+    monkeypatch.setitem(reproduce.PRESETS, "smoke", replace(reproduce.PRESETS["smoke"], bc_inject_noise=0.01,
+                                                           extra_rows=(), videos=0))
+    out = tmp_path / "results"
+    assert main(["reproduce", "--preset", "smoke", "--out", str(out)]) == 0
+    for task in ("pick-and-drop", "push"):
+        dart = out / "data" / f"{task}-inject1cm.hdf5"
+        with open_dataset(dart) as ds:
+            assert ds.env_args["inject_noise"] == 0.01
+        with open_dataset(out / "data" / f"{task}.hdf5") as ds:
+            assert "inject_noise" not in ds.env_args
+        bcs = ("bc-pick-and-drop", "bc-pick-and-drop-shift1") if task == "pick-and-drop" else ("bc-push",)
+        for bc in bcs:
+            assert json.loads((out / "runs" / bc / "config.json").read_text())["train"]["data"] == str(dart)
+        density = json.loads((out / "runs" / f"density-{task}" / "config.json").read_text())["train"]["data"]
+        assert density == str(out / "data" / f"{task}.hdf5")
+    assert "pick-and-drop-inject1cm.hdf5" in (out / "results.md").read_text()
+    log = (out / "run.log").read_text()
+    assert main(["reproduce", "--preset", "smoke", "--out", str(out)]) == 0
+    assert "[run]" not in (out / "run.log").read_text()[len(log):]
+
+
+def test_every_preset_is_accepted_by_the_config():
+    from b2m import config as C
+    from b2m.evaluate.reproduce import PRESETS
+
+    for name in PRESETS:
+        assert C.ReproduceConfig(preset=name).preset == name
+
+
 def test_a_field_added_at_its_neutral_value_keeps_the_stage_hash(tmp_path):
     from b2m import config as C
     from b2m.evaluate.reproduce import HASH_NEUTRAL, Pipeline

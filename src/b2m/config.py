@@ -696,6 +696,8 @@ class ReproduceConfig:
     """'paper' (the paper's data sizes, 100 trials per cell), 'paper-resnet18' (the same with the paper's ResNet18
     BC, 1250 steps: about twice as long), 'paper-ensemble' (the same with the best 3 of 5 density seeds per task
     averaged by `b2m ensemble`, and the tangent blend: b2m's best measured recovery; 8 more density trainings),
+    'paper-dart' (the same as 'paper', with every BC trained on demonstrations collected with 1 cm of injected noise,
+    DART; the density on the clean ones; b2m's, beyond the paper's protocol),
     'quick' (a first look at every stage, plot and video on small data and budgets: 4.7 min on 2 AMD cores; too small
     to show the method's effect) or 'smoke' (tiny, for CI)."""
     seed: int = 0
@@ -718,7 +720,7 @@ class ReproduceConfig:
             _check_fraction("--gripper-quantile", self.gripper_quantile)
         if self.calibration_quantile is not None and not 0 < self.calibration_quantile < 1:
             raise ValueError(f"--calibration-quantile must be in (0, 1), got {self.calibration_quantile}")
-        presets = ("paper", "paper-resnet18", "paper-ensemble", "quick", "smoke")
+        presets = ("paper", "paper-resnet18", "paper-ensemble", "paper-dart", "quick", "smoke")
         if self.preset not in presets:
             raise ValueError(f"--preset must be one of {', '.join(presets)}; got {self.preset!r}")
         if self.workers < 1:

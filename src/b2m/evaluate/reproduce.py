@@ -59,6 +59,10 @@ class Preset:
     # More BC+R rows ("BC+R tangent", ...), the same BC, encoder and density with one of b2m's variants each
     # (EXTRA_ROWS), beside the paper's method.
     extra_rows: tuple[str, ...] = ("tangent", "persist")
+    # > 0: the BCs train on demonstrations collected with this std (m per axis) of noise injected into every step
+    # (DART, `b2m collect demos --inject-noise`); the density, the encoder's diagnostics, the manifold and the
+    # demonstrator row keep the clean demonstrations (docs/results.md: a density fitted to the noisy ones hurts).
+    bc_inject_noise: float = 0.0
     caveat: str = ""  # said first in results.md: what this preset's numbers cannot show
 
 
@@ -85,6 +89,10 @@ PRESETS = {
     # seeds by valid NLL (docs/results.md, "Choosing the members"), averaged, and the tangent blend.
     "paper-ensemble": Preset(6, 800, 120, 60, 3000, 5000, 4000, 100, density_seeds=5, density_keep=3, blend="tangent",
                              extra_rows=()),
+    # Beyond the paper's protocol: the same, with BCs trained on noise-injected demonstrations (docs/results.md,
+    # "Noise injection while collecting (DART) against recovery"): BC comes back from the push by itself in about
+    # half the episodes, and recovery adds to it.
+    "paper-dart": Preset(6, 800, 120, 60, 3000, 5000, 4000, 100, bc_inject_noise=0.01),
     # A first look at every stage, plot and video, not at the method's effect: its 20-episode cells on 40
     # demonstrations mean little. On 2 AMD cores without AMX it took 5.7 min with 400 BC steps and the tangent
     # row (18 cells), and 4.7 min with 300 BC steps and the paper's rows only (docs/results.md, "`quick` now
@@ -297,6 +305,17 @@ class Pipeline:
         for task, n in (("pick-and-drop", p.pick_demos), ("push", p.push_demos)):
             c = C.CollectDemosConfig(task=task, episodes=n, seed=s, out=d / f"{task}.hdf5", overwrite=True)
             self.stage(f"collect {task}", c.out, c, lambda c=c: collect_demos(c))
+            if p.bc_inject_noise:
+                stage, path = self.bc_data(task)
+                c = replace(c, out=path, inject_noise=p.bc_inject_noise)
+                self.stage(stage, c.out, c, lambda c=c: collect_demos(c))
+
+    def bc_data(self, task: str) -> tuple[str, Path]:
+        """(stage, file) of the demonstrations BC trains on: the task's own, or the preset's noise-injected ones."""
+        if not self.p.bc_inject_noise:
+            return f"collect {task}", self.out / "data" / f"{task}.hdf5"
+        tag = f"inject{100 * self.p.bc_inject_noise:g}cm"  # 0.01 -> inject1cm
+        return f"collect {task} {tag}", self.out / "data" / f"{task}-{tag}.hdf5"
 
     def train(self) -> None:
         from b2m.train import density, encoder, policy
@@ -315,12 +334,13 @@ class Pipeline:
             shifts = (0, 1) if task == "pick-and-drop" else (0,)
             for k in shifts:
                 name = f"bc-{task}" + ("-shift1" if k else "")
-                pc = C.TrainPolicyConfig(data=d / f"{task}.hdf5", out=r / name, steps=p.policy_steps, shift_actions=k,
+                data_stage, data = self.bc_data(task)
+                pc = C.TrainPolicyConfig(data=data, out=r / name, steps=p.policy_steps, shift_actions=k,
                                          backbone=p.policy_backbone, precision=p.policy_precision, **close_q, **common)
                 again = C.CalibratePolicyConfig(run=pc.out, data=pc.data,
                                                 **{f: getattr(pc, f) for f in C.GRIPPER_QUANTILES})
                 self.stage(f"train {name}", pc.out / "model.safetensors", pc, lambda pc=pc: policy.run(pc),
-                           (f"collect {task}",),
+                           (data_stage,),
                            (C.GRIPPER_QUANTILES, lambda c=again: policy.recalibrate(c)),
                            resume=lambda pc=pc: policy.run(resumed(pc)))
             members = []
@@ -467,6 +487,8 @@ class Pipeline:
     def _recorded(self, task: str, row: str, method: str, rec) -> list[dict]:
         """Recorded episodes of a cell, re-run from their seeds if the cell came from cache."""
         eps = self.recorded.get((task, row, method))
+        if eps is None and not self.p.videos:  # a preset without videos records none, from cache or not
+            return []
         if eps is None:
             from b2m.evaluate.rollout import run_episodes
 
@@ -503,6 +525,11 @@ class Pipeline:
                          "and the linear blend `rho_bar * pi + (1 - rho_bar) * pi_R` (`b2m eval --blend linear`).")
         for r in self.p.extra_rows:
             notes.append(f"BC+R {r} is the same BC, encoder and density with {EXTRA_ROWS[r][1]}.")
+        if self.p.bc_inject_noise:
+            notes.append(f"**BC here is b2m's variant, not the paper's:** every BC trained on demonstrations "
+                         f"collected with {100 * self.p.bc_inject_noise:g} cm of noise injected into each step (DART, "
+                         f"`b2m collect demos --inject-noise {self.p.bc_inject_noise:g}`, `{self.bc_data('pick-and-drop')[1].name}`);"
+                         " the density and the demonstrator row use the clean demonstrations, as in preset `paper`.")
         note = " ".join(notes)
         write_report(self.out, self.cfg, results, PAPER, diag, dens, calib, figs, wall, self.stage_wall, note)
 
