@@ -103,12 +103,20 @@ def test_reproduce_with_bcs_on_noise_injected_demonstrations(tmp_path, monkeypat
     assert "[run]" not in (out / "run.log").read_text()[len(log):]
 
 
-def test_every_preset_is_accepted_by_the_config():
-    from b2m import config as C
-    from b2m.evaluate.reproduce import PRESETS
+def test_the_config_accepts_exactly_the_presets_that_exist():
+    import pytest
 
+    from b2m import config as C
+    from b2m.evaluate.reproduce import PAPER_PRESET, PRESETS
+
+    assert set(PRESETS) == set(C.PRESET_NAMES)
     for name in PRESETS:
         assert C.ReproduceConfig(preset=name).preset == name
+    with pytest.raises(ValueError, match="paper-dart"):  # an unknown name lists the ones that exist
+        C.ReproduceConfig(preset="paper-dar")
+    # the paper-sized presets differ from `paper` only where they say
+    assert PRESETS["paper-dart"].bc_inject_noise == 0.01 and PAPER_PRESET.bc_inject_noise == 0.0
+    assert PRESETS["paper-resnet18"].explore_steps == PAPER_PRESET.explore_steps == 800
 
 
 def test_a_field_added_at_its_neutral_value_keeps_the_stage_hash(tmp_path):

@@ -686,6 +686,11 @@ class CollectRolloutsConfig:
                           out=self.out.with_suffix(".json"))
 
 
+
+# The presets of `b2m reproduce` (b2m.evaluate.reproduce.PRESETS holds their settings; a test keeps the two equal).
+PRESET_NAMES = ("paper", "paper-resnet18", "paper-ensemble", "paper-dart", "quick", "smoke")
+
+
 @dataclass(frozen=True)
 class ReproduceConfig:
     """From nothing to the paper's Tables I and II: collect, train, evaluate, plot (cached stages)."""
@@ -720,8 +725,7 @@ class ReproduceConfig:
             _check_fraction("--gripper-quantile", self.gripper_quantile)
         if self.calibration_quantile is not None and not 0 < self.calibration_quantile < 1:
             raise ValueError(f"--calibration-quantile must be in (0, 1), got {self.calibration_quantile}")
-        presets = ("paper", "paper-resnet18", "paper-ensemble", "paper-dart", "quick", "smoke")
-        if self.preset not in presets:
-            raise ValueError(f"--preset must be one of {', '.join(presets)}; got {self.preset!r}")
+        if self.preset not in PRESET_NAMES:
+            raise ValueError(f"--preset must be one of {', '.join(PRESET_NAMES)}; got {self.preset!r}")
         if self.workers < 1:
             raise ValueError(f"--workers must be >= 1, got {self.workers}")

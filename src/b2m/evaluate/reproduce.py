@@ -81,18 +81,18 @@ SMALL_PRESET = ("**This preset is too small to show the method's effect:** its e
                 "on a fraction of the paper's data and steps, so BC and BC+R may both fail every episode. It shows "
                 "every stage, table, plot and video; the `paper` preset makes the measurements.")
 
+PAPER_PRESET = Preset(6, 800, 120, 60, 3000, 5000, 4000, 100)
 PRESETS = {
-    "paper": Preset(6, 800, 120, 60, 3000, 5000, 4000, 100),
+    "paper": PAPER_PRESET,
     # The paper's BC backbone. 1250 steps of ResNet18 take ~11 min per BC here in fp32 (docs/results.md).
-    "paper-resnet18": Preset(6, 800, 120, 60, 3000, 1250, 4000, 100, policy_backbone="resnet18", policy_precision="fp32"),
+    "paper-resnet18": replace(PAPER_PRESET, policy_steps=1250, policy_backbone="resnet18", policy_precision="fp32"),
     # b2m's best measured recovery (docs/results.md, "A density ensemble"): per task, the best 3 of 5 density
     # seeds by valid NLL (docs/results.md, "Choosing the members"), averaged, and the tangent blend.
-    "paper-ensemble": Preset(6, 800, 120, 60, 3000, 5000, 4000, 100, density_seeds=5, density_keep=3, blend="tangent",
-                             extra_rows=()),
+    "paper-ensemble": replace(PAPER_PRESET, density_seeds=5, density_keep=3, blend="tangent", extra_rows=()),
     # Beyond the paper's protocol: the same, with BCs trained on noise-injected demonstrations (docs/results.md,
     # "Noise injection while collecting (DART) against recovery"): BC comes back from the push by itself in about
     # half the episodes, and recovery adds to it.
-    "paper-dart": Preset(6, 800, 120, 60, 3000, 5000, 4000, 100, bc_inject_noise=0.01),
+    "paper-dart": replace(PAPER_PRESET, bc_inject_noise=0.01),
     # A first look at every stage, plot and video, not at the method's effect: its 20-episode cells on 40
     # demonstrations mean little. On 2 AMD cores without AMX it took 5.7 min with 400 BC steps and the tangent
     # row (18 cells), and 4.7 min with 300 BC steps and the paper's rows only (docs/results.md, "`quick` now
