@@ -332,9 +332,9 @@ class Pipeline:
         eps_q = {} if self.cfg.calibration_quantile is None else {"calibration_quantile": self.cfg.calibration_quantile}
         for task in ("pick-and-drop", "push"):
             shifts = (0, 1) if task == "pick-and-drop" else (0,)
+            data_stage, data = self.bc_data(task)  # both BCs of a task read the same demonstrations
             for k in shifts:
                 name = f"bc-{task}" + ("-shift1" if k else "")
-                data_stage, data = self.bc_data(task)
                 pc = C.TrainPolicyConfig(data=data, out=r / name, steps=p.policy_steps, shift_actions=k,
                                          backbone=p.policy_backbone, precision=p.policy_precision, **close_q, **common)
                 again = C.CalibratePolicyConfig(run=pc.out, data=pc.data,
