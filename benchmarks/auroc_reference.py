@@ -30,7 +30,6 @@ Writes ``benchmarks/results/auroc-reference-<task>[-seed<seed>].json``.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np

@@ -55,7 +55,6 @@ def write_report(out: Path, cfg, results: dict, paper: dict, diag: dict, density
             s = results.get(("pick-and-drop", row, method))
             if s is None:
                 continue
-            solved = s.get("rates_on_solved_seeds", {}).get("drop")
             lines.append(f"| {ROW_TITLES[row]} | {method} | {_cell(s['rates']['grasp'])} | {_cell(s['rates']['drop'])} | "
                          f"{_paper(paper, 'pick-and-drop', row, method, 'grasp')} | "
                          f"{_paper(paper, 'pick-and-drop', row, method, 'drop')} | "

@@ -103,7 +103,7 @@ def run_episode(cfg: EvalConfig, i: int, agent=None, env=None, manifold: np.ndar
         agent.reset(obs)
     record = i < cfg.record
     frames, trace = [], {"rho_bar": [], "dist": [], "perturbed": [], "gripper": []}
-    rho_bars, grasp = [], False
+    rho_bars: list[float] = []
     t, done, push_disp = 0, False, None
     # the push's first step: known from the start, or (trigger 'grasp') found once the object is first held
     start = p.start_step if theta is not None and p.trigger == "step" else None
