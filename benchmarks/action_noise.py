@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 
 import matplotlib
@@ -39,7 +38,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from b2m.config import EvalConfig, to_json_dict
-from b2m.evaluate.rollout import EvalPool, evaluate, wilson
+from b2m.evaluate.rollout import EvalPool, evaluate, mcnemar_p, wilson
 from b2m.models.checkpoint import write_json
 
 TASKS = {"pick-and-drop": ("bc-pick-and-drop", "density-pick-and-drop", "drop"),
@@ -123,9 +122,7 @@ def paired(cell: dict, bc: dict) -> dict:
         assert [r["seed"] for r in mine] == [r["seed"] for r in theirs], f"{f} and {g} ran other episodes"
         gains += sum(m[key] and not t[key] for m, t in zip(mine, theirs))
         losses += sum(t[key] and not m[key] for m, t in zip(mine, theirs))
-    m = gains + losses
-    p = min(1.0, 2 * sum(math.comb(m, i) for i in range(min(gains, losses) + 1)) / 2 ** m) if m else 1.0
-    return {"only_this_row": gains, "only_bc": losses, "mcnemar_p": p}
+    return {"only_this_row": gains, "only_bc": losses, "mcnemar_p": mcnemar_p(gains, losses)}
 
 
 def table(a: argparse.Namespace, pooled: list[dict]) -> list[str]:

@@ -7,7 +7,7 @@ import pytest
 from b2m.cli import main
 from b2m.config import EvalConfig, PerturbationConfig
 from b2m.envs import make_env
-from b2m.evaluate.rollout import perturbation_action, wilson
+from b2m.evaluate.rollout import mcnemar_p, perturbation_action, wilson
 
 
 def test_wilson_matches_known_values():
@@ -18,6 +18,16 @@ def test_wilson_matches_known_values():
     # The bounds at 0/n and n/n are exact, so error bars (rate - lo, hi - rate) are never negative.
     for n in (1, 7, 100, 1000):
         assert wilson(0, n)[0] == 0.0 and wilson(n, n)[1] == 1.0
+
+
+def test_mcnemar_p_matches_the_exact_binomial_test():
+    # Two-sided exact binomial test of the discordant pairs at p = 1/2 (as scipy.stats.binomtest gives).
+    assert mcnemar_p(0, 5) == 2 / 32
+    assert np.isclose(mcnemar_p(1, 9), 22 / 1024)  # 2 * P(X <= 1), X ~ Binomial(10, 1/2)
+    assert mcnemar_p(9, 1) == mcnemar_p(1, 9)
+    assert mcnemar_p(3, 3) == 1.0 and mcnemar_p(0, 0) == 1.0
+    with pytest.raises(ValueError, match=">= 0"):
+        mcnemar_p(-1, 2)
 
 
 def test_success_bars_at_zero_and_full_rates(tmp_path):

@@ -46,6 +46,17 @@ def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
     return (0.0 if k == 0 else max(0.0, centre - half), 1.0 if k == n else min(1.0, centre + half))
 
 
+def mcnemar_p(only_a: int, only_b: int) -> float:
+    """Exact two-sided McNemar p-value for paired binary outcomes: ``only_a`` episodes only A solved,
+    ``only_b`` only B solved (the episodes both or neither solved carry no information on which is better)."""
+    if min(only_a, only_b) < 0:
+        raise ValueError(f"counts must be >= 0, got {only_a} and {only_b}")
+    m = only_a + only_b
+    if m == 0:
+        return 1.0
+    return min(1.0, 2 * sum(math.comb(m, i) for i in range(min(only_a, only_b) + 1)) / 2 ** m)
+
+
 def perturbation_action(p: PerturbationConfig, theta: float, t: int, start: int | None = None,
                         gripper: float = 0.0) -> np.ndarray | None:
     """The action that replaces the policy's at step t, or None when the policy is in control.
