@@ -65,6 +65,25 @@ def test_explore_moves_gripper_and_toggles():
     assert len(np.unique(ep["actions"][:, 3])) == 2  # opens and closes
 
 
+def test_explore_carry_prob_lifts_the_object_and_zero_keeps_the_default_stream():
+    env = make_env("pick-and-drop", max_episode_steps=300, terminate_on_success=False)
+    plain, _ = record_episode(env, ExploreExpert(seed=3), 3)
+    zero, _ = record_episode(env, ExploreExpert(seed=3, carry_prob=0.0), 3)
+    assert np.array_equal(plain["actions"], zero["actions"])  # the default D' does not change
+    assert plain["states/object_pos"][:, 2].max() < 0.05  # random closes do not lift it here
+    carry, _ = record_episode(env, ExploreExpert(seed=3, carry_prob=1.0), 3)
+    lifted = carry["states/object_pos"][:, 2] > 0.05
+    assert lifted.sum() >= 20  # grasped, lifted and carried for a while
+    assert (carry["actions"][lifted, 3] == 1.0).mean() > 0.8  # carried closed (it falls for a few steps once let go)
+
+
+def test_collect_explore_rejects_a_bad_carry_prob():
+    from b2m.config import CollectExploreConfig
+
+    with pytest.raises(ValueError, match="--carry-prob must be in"):
+        CollectExploreConfig(out="x.hdf5", carry_prob=1.5)
+
+
 def test_every_task_has_a_demonstrator():
     from b2m.envs import TASKS
 

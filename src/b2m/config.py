@@ -113,6 +113,9 @@ class CollectExploreConfig:
     """Velocity-lag time constant of the arm in seconds (0 disables)."""
     object_prob: float = 0.3
     """Probability that a waypoint goes down to the object, to touch and move it."""
+    carry_prob: float = 0.0
+    """b2m's (0: off, the default data): probability that a waypoint is a deliberate grasp of the
+    object, which is then carried through 2-4 random waypoints, so that D' shows it in hand."""
     valid_fraction: float = 0.2
     """Fraction of episodes put in mask/valid (at least one)."""
 
@@ -125,6 +128,8 @@ class CollectExploreConfig:
         _check_fraction("--valid-fraction", self.valid_fraction)
         if not 0 <= self.object_prob <= 1:
             raise ValueError(f"--object-prob must be in [0, 1], got {self.object_prob}")
+        if not 0 <= self.carry_prob <= 1:
+            raise ValueError(f"--carry-prob must be in [0, 1], got {self.carry_prob}")
 
     def env_kwargs(self) -> dict[str, Any]:
         return {"image_size": self.image_size, "lag_tau": self.lag_tau}

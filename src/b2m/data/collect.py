@@ -107,6 +107,6 @@ def collect_explore(cfg) -> dict[str, Any]:
     kwargs = {**cfg.env_kwargs(), "max_episode_steps": cfg.steps_per_episode, "terminate_on_success": False}
     return _collect(
         cfg.out, "explore", "pick-and-drop", kwargs, cfg.episodes, cfg.seed,
-        lambda s: ExploreExpert(seed=s, object_prob=cfg.object_prob),
+        lambda s: ExploreExpert(seed=s, object_prob=cfg.object_prob, carry_prob=cfg.carry_prob),
         cfg.overwrite, True, cfg.valid_fraction, "collect explore", cfg.episodes,
     )
