@@ -75,6 +75,9 @@ def test_explore_carry_prob_lifts_the_object_and_zero_keeps_the_default_stream()
     lifted = carry["states/object_pos"][:, 2] > 0.05
     assert lifted.sum() >= 20  # grasped, lifted and carried for a while
     assert (carry["actions"][lifted, 3] == 1.0).mean() > 0.8  # carried closed (it falls for a few steps once let go)
+    # every commanded step is one the arm can take, as in the default D' (E(s') = E(s) + a is learned from them)
+    gap = lambda ep: np.linalg.norm(np.diff(ep["states/ee_pos"], axis=0) - ep["actions"][:-1, :3], axis=1).mean()
+    assert gap(carry) < 1.5 * gap(plain) + 1e-3
 
 
 def test_collect_explore_rejects_a_bad_carry_prob():

@@ -56,7 +56,9 @@ class ExploreExpert(Expert):
                 self.grip = 0.0  # let go on the way to the last one
             return
         # Drawn only when carry_prob > 0, so that the default's random stream (and its D') is unchanged.
-        if self.carry_prob > 0 and r.random() < self.carry_prob:
+        o = info["object_pos"][:2]
+        reachable = np.all(o > scene.WORKSPACE_LOW[:2] + 0.01) and np.all(o < scene.WORKSPACE_HIGH[:2] - 0.01)
+        if self.carry_prob > 0 and r.random() < self.carry_prob and reachable:
             self._picker.reset(info)
             self.grasping, self.grip = GRASP_STEPS, 0.0
             return
@@ -75,6 +77,8 @@ class ExploreExpert(Expert):
         if self.grasping:
             self.grasping -= 1
             xyz, self.grip = self._picker._clean(info)
+            # never command past the workspace's walls: a step the arm cannot take breaks E(s') = E(s) + a
+            xyz = np.clip(ee + xyz, scene.WORKSPACE_LOW, scene.WORKSPACE_HIGH) - ee
             if self._picker.phase == "carry":  # lifted with the object in hand: carry it at random instead
                 self.grasping, self.grip = 0, 1.0
                 self.carry = int(self.rng.integers(2, 5))

@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Exploration data that carries the object (`b2m collect explore --carry-prob P`, b2m's) against the default D',
+# in which the object is never lifted and the encoder misreads the carry over the bin (benchmarks/gate_alarms.py).
+#   bash benchmarks/explore_carry.sh [results] [P] [SEEDS...]
+# On a `b2m reproduce` folder: collects D' with --carry-prob P (default 0.6) into <results>/data/explore-carry[P].hdf5 (P in the name unless 0.6),
+# trains an encoder on it as the paper preset trains its own (3000 steps, seed 0) into <results>/runs/encoder-carry[P],
+# the pick-and-drop density on that encoder (<results>/runs/density-pick-and-drop-carry[P]), the latent error by
+# region (benchmarks/encoder_regions.py, beside the default encoder), then BC+R (the paper's blend and gate) in the
+# four pick-and-drop BC+R cells on the given evaluation seeds (default 3 4, disjoint from the tables'; 100 episodes
+# each; JSONs in <results>/explore-carry[P]/). Compare with the default encoder's cells on the same seeds, e.g. the
+# q = 0.02 rows of `benchmarks/eps_quantile.py --seeds 3 4`. Stages whose output exists are reused.
+set -euo pipefail
+R=${1:-results}; P=${2:-0.6}; shift 2 || shift $#
+SEEDS=${*:-3 4}
+export MUJOCO_GL=egl
+B=.venv/bin/b2m; RUNS=$R/runs; N=carry$( [ $P = 0.6 ] || echo $P ); DATA=$R/data/explore-$N.hdf5; ENC=$RUNS/encoder-$N; OUT=$R/explore-$N
+mkdir -p $OUT
+source benchmarks/common.sh
+[ -f $DATA ] || $B collect explore --carry-prob $P --out $DATA
+[ -f $ENC/model.safetensors ] || $B train encoder --data $DATA --out $ENC --steps 3000 --seed 0 --overwrite \
+    --diagnose-data $R/data/pick-and-drop.hdf5 $R/data/push.hdf5 2>&1 | tr '\r' '\n' | grep -a "^encoder"
+train_density $R/data/pick-and-drop.hdf5 $ENC $RUNS/density-pick-and-drop-$N
+.venv/bin/python benchmarks/encoder_regions.py --results $R --encoders encoder encoder-$N --tag $N
+for s in $SEEDS; do
+  for c in nominal perturbed; do
+    for pol in bc-pick-and-drop bc-pick-and-drop-shift1; do
+      f=$OUT/s$s-$pol-$c.json
+      [ -f $f ] || $B eval --task pick-and-drop --condition $c --policy $RUNS/$pol --encoder $ENC \
+          --density $RUNS/density-pick-and-drop-$N --seed $s --out $f > /dev/null
+      show $f "seed $s $pol $c BC+R, encoder on D' with carries ($P):"
+    done
+  done
+done
