@@ -1,6 +1,6 @@
 """The encoder's latent error on pick-and-drop demonstrations, by where the gripper is and what it holds.
 
-    python benchmarks/encoder_regions.py --results results --encoders encoder encoder-carry
+    python benchmarks/encoder_regions.py --results results --encoders encoder encoder-carry --explore explore explore-carry
 
 ``|E(o_t) - (tip_t - tip_0)|`` (cm) on every frame of the dataset's valid demonstrations (held out
 from BC and the density) and of its first ``--train`` training ones, split into: gripper open;
@@ -25,6 +25,7 @@ from b2m.models.common import as_image_batch
 
 OVER_BIN = 0.04  # m: closed frames this close (horizontally) to the episode's release point
 FAR_CM = 5.0
+LIFTED = 0.05  # m: the object's centre this high is off the table (it rests at about 2 cm)
 
 
 @torch.no_grad()
@@ -49,6 +50,8 @@ def main() -> None:
     p.add_argument("--encoders", nargs="+", default=["encoder"], help="encoder runs under <results>/runs")
     p.add_argument("--data", default="pick-and-drop", help="dataset under <results>/data (without .hdf5)")
     p.add_argument("--train", type=int, default=40, help="training demonstrations to add to the valid ones")
+    p.add_argument("--explore", nargs="*", default=["explore"],
+                   help="exploration datasets under <results>/data: the share of their frames with the object lifted")
     p.add_argument("--tag", default="")
     a = p.parse_args()
     torch.set_num_threads(2)
@@ -72,6 +75,12 @@ def main() -> None:
         out["encoders"][name] = row
         lines.append(f"| {name} | " + " | ".join(
             f"{row[k]['median_cm']:.2f} / {row[k]['p90_cm']:.2f} ({100 * row[k]['over_5cm']:.0f}%)" for k in names) + " |")
+    out["explore_object_lifted"] = {}
+    for name in a.explore:  # the share of D' that shows the object off the table (in the gripper)
+        d = open_dataset(a.results / "data" / f"{name}.hdf5")
+        z = np.concatenate([d.episode(n).object_pos[:, 2] for n in d.episodes])
+        out["explore_object_lifted"][name] = {"frames": int(len(z)), "lifted_share": float((z > LIFTED).mean())}
+        lines.append(f"\n{name}: the object is more than {100 * LIFTED:g} cm up in {int((z > LIFTED).sum())} of {len(z)} frames.")
     print("\n".join(lines))
     stem = Path("benchmarks/results") / ("encoder-regions" + (f"-{a.tag}" if a.tag else ""))
     write_json(stem.with_suffix(".json"), out)

@@ -20,7 +20,7 @@ source benchmarks/common.sh
 [ -f $ENC/model.safetensors ] || $B train encoder --data $DATA --out $ENC --steps 3000 --seed 0 --overwrite \
     --diagnose-data $R/data/pick-and-drop.hdf5 $R/data/push.hdf5 2>&1 | tr '\r' '\n' | grep -a "^encoder"
 train_density $R/data/pick-and-drop.hdf5 $ENC $RUNS/density-pick-and-drop-$N
-.venv/bin/python benchmarks/encoder_regions.py --results $R --encoders encoder encoder-$N --tag $N
+.venv/bin/python benchmarks/encoder_regions.py --results $R --encoders encoder encoder-$N --explore explore explore-$N --tag $N
 for s in $SEEDS; do
   for c in nominal perturbed; do
     for pol in bc-pick-and-drop bc-pick-and-drop-shift1; do
