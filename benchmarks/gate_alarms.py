@@ -45,7 +45,6 @@ from b2m.data import open_dataset
 from b2m.evaluate import rollout
 from b2m.evaluate.offmanifold import auroc
 from b2m.models.checkpoint import write_json, write_text
-from b2m.models.common import as_image_batch
 from b2m.recovery.policy import ACTION_HIGH, ACTION_LOW
 
 FAR = 0.03  # m: a tip this far from the demonstrated path is off it, for the step-level AUROC
@@ -64,10 +63,8 @@ class Watched:
         self.aug.reset(first_obs)
 
     def act(self, obs):
-        x = as_image_batch(obs["image"], self.aug.bc.cfg.image_size)
-        base = self.aug.bc_action(x, obs["gripper"])  # exactly BCAgent.act's action
-        info = self.aug.core.assess(obs, x)  # one call per step, in order, as in act()
-        return np.clip(base, ACTION_LOW, ACTION_HIGH).astype(np.float32), {**info, "bc_action": base}
+        _, info = self.aug.act(obs)  # the gate and pi_R exactly as BC+R computes them, then dropped
+        return np.clip(info["bc_action"], ACTION_LOW, ACTION_HIGH).astype(np.float32), info  # BCAgent.act's action
 
 
 def _demo_paths(data: Path) -> tuple[np.ndarray, list[np.ndarray]]:
