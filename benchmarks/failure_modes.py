@@ -6,6 +6,8 @@
     python benchmarks/failure_modes.py --results results --seed 1 --density density-pick-and-drop-phases3
     python benchmarks/failure_modes.py --results results --seed 0 --bc-only --carry --magnitude 0.20
     python benchmarks/failure_modes.py --results results --condition nominal --seed 0 --action-noise 0.01
+    python benchmarks/failure_modes.py --results results --policy bc-pick-and-drop-shift1 --seed 3 \
+        --encoder encoder-carry --density density-pick-and-drop-carry
 
 Same episodes, seeds and protocol as `b2m eval` (``--seed 1`` is disjoint from the tables' seed 0).
 Outcomes, first match wins:
@@ -145,6 +147,7 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--seed", type=int, default=1, help="evaluation seed (the tables use 0)")
     p.add_argument("--bc-only", action="store_true", help="BC alone instead of BC+recovery")
+    p.add_argument("--encoder", default="encoder", help="encoder run under <results>/runs (BC+R)")
     p.add_argument("--density", default="density-pick-and-drop",
                    help="density run under <results>/runs; another than the default adds -<name> to the output name")
     p.add_argument("--workers", type=int, default=2)
@@ -160,7 +163,7 @@ def main() -> None:
                    help="std (m) of actuation noise on each step the policy sends (`b2m eval --action-noise`); -n<cm>cm")
     a = p.parse_args()
     runs = a.results / "runs"
-    extra = {} if a.bc_only else {"encoder": runs / "encoder", "density": runs / a.density, "blend": a.blend}
+    extra = {} if a.bc_only else {"encoder": runs / a.encoder, "density": runs / a.density, "blend": a.blend}
     cfg = EvalConfig(task="pick-and-drop", policy=runs / a.policy, condition=a.condition, episodes=a.episodes,
                      seed=a.seed, workers=a.workers, action_noise=a.action_noise, **extra,
                      perturbation=PerturbationConfig(
@@ -175,6 +178,7 @@ def main() -> None:
     tag += "" if not a.action_noise else f"-n{100 * a.action_noise:g}cm"
     tag += "" if a.bc_only or a.blend == "linear" else f"-{a.blend}"  # BC alone has no blend
     tag += "" if a.bc_only or a.density == "density-pick-and-drop" else f"-{a.density}"
+    tag += "" if a.bc_only or a.encoder == "encoder" else f"-{a.encoder}"
     out = Path(f"benchmarks/results/failures-{a.policy}-{method}-{a.condition}-seed{a.seed}{tag}.json")
     write_json(out, result)
     print(out)

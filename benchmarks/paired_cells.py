@@ -2,14 +2,18 @@
 
     python benchmarks/paired_cells.py --results results --seeds 0 1 2 --row linear --tag amd-avx2
     python benchmarks/paired_cells.py --results results --seeds 0 1 2 --row tangent --tag amd-avx2
+    python benchmarks/paired_cells.py --results results --seeds 0 1 2 3 4 --against linear --row carry --tag amd-avx2
 
-Reads the eval JSONLs of a `b2m reproduce` folder (seed 0: ``<results>/evals``) and of
-`benchmarks/blend_variants.sh` on it (other seeds: ``<results>/blend``); BC and BC+R ran the same env
-seeds, so each episode pairs up. For each cell it splits the episodes four ways (both solved, only BC,
-only BC+R, neither), gives the exact McNemar p of the split, and for each group the gate's lowest
-``rho_bar`` in the episode: a group whose lowest gate sits well below 0.5 is one where recovery took
-over for a while. Nominal episodes lost that way are false alarms of the gate.
-Writes ``benchmarks/results/paired-<row>-<tag>.json`` and ``.md``.
+Reads the eval JSONLs of a `b2m reproduce` folder (seed 0: ``<results>/evals``), of
+`benchmarks/blend_variants.sh` on it (``<results>/blend``), of `benchmarks/eps_quantile.py` (its q = 0.02
+rows, the default calibration, for seeds that blend_variants.sh did not run) and of
+`benchmarks/explore_carry.sh` (the ``carry*`` rows: BC+R on the encoder trained on D' with carries). All
+rows ran the same env seeds, so each episode pairs up. For each cell it splits the episodes four ways (both
+solved, only the reference row (``--against``, BC by default), only ``--row``, neither), gives the exact
+McNemar p of the split, and for each group the gate's lowest ``rho_bar`` in ``--row``'s episode: a group
+whose lowest gate sits well below 0.5 is one where recovery took over for a while. Nominal episodes lost
+that way are false alarms of the gate.
+Writes ``benchmarks/results/paired-<row>[-vs-<against>]-<tag>.json`` and ``.md``.
 """
 
 from __future__ import annotations
@@ -23,49 +27,58 @@ import numpy as np
 from b2m.evaluate.rollout import mcnemar_p
 from b2m.models.checkpoint import write_json, write_text
 
-# cell label -> (task, file stem in <results>/evals, success key)
+# cell label -> (task, file stem in <results>/evals, success key, BC run of explore_carry.sh, its condition)
 CELLS = {
-    "nominal": ("pick-and-drop", "pick-and-drop-nominal", "drop_success"),
-    "perturbed": ("pick-and-drop", "pick-and-drop-perturbed", "drop_success"),
-    "shifted-nominal": ("pick-and-drop", "pick-and-drop-shifted-nominal", "drop_success"),
-    "shifted-perturbed": ("pick-and-drop", "pick-and-drop-shifted-perturbed", "drop_success"),
-    "push": ("push", "push-nominal", "success"),
+    "nominal": ("pick-and-drop", "pick-and-drop-nominal", "drop_success", "bc-pick-and-drop", "nominal"),
+    "perturbed": ("pick-and-drop", "pick-and-drop-perturbed", "drop_success", "bc-pick-and-drop", "perturbed"),
+    "shifted-nominal": ("pick-and-drop", "pick-and-drop-shifted-nominal", "drop_success", "bc-pick-and-drop-shift1",
+                        "nominal"),
+    "shifted-perturbed": ("pick-and-drop", "pick-and-drop-shifted-perturbed", "drop_success",
+                          "bc-pick-and-drop-shift1", "perturbed"),
+    "push": ("push", "push-nominal", "success", "bc-push", "nominal"),
 }
-# row -> (suffix of the seed-0 file in evals/, suffix of the other seeds' files in blend/)
-ROWS = {"linear": ("BCpR", "linear"), "tangent": ("BCpR-tangent", "tangent"), "persist3": ("BCpR-persist", "linear-p3")}
-GROUPS = ("both", "only BC", "only BC+R", "neither")
+# row -> (suffix of the seed-0 file in evals/, suffix in blend/, suffix in eps-quantile/); None: not there
+ROWS = {"bc": ("BC", "bc", "bc"), "linear": ("BCpR", "linear", "q0.02"),
+        "tangent": ("BCpR-tangent", "tangent", None), "persist3": ("BCpR-persist", "linear-p3", None)}
+# row -> suffix of explore_carry.sh's files
+CARRY_ROWS = {"carry": "", "carry-tangent": "-tangent", "carry-persist3": "-p3"}
+GROUPS = ("both", "only A", "only B", "neither")
 
 
-def files(results: Path, seed: int, cell: str, row: str) -> tuple[Path, Path]:
-    """The BC and the BC+R JSONL of one cell and evaluation seed."""
-    if seed == 0:
-        stem = results / "evals" / CELLS[cell][1]
-        return Path(f"{stem}-BC.jsonl"), Path(f"{stem}-{ROWS[row][0]}.jsonl")
-    stem = results / "blend" / f"s{seed}-{cell}"
-    return Path(f"{stem}-bc.jsonl"), Path(f"{stem}-{ROWS[row][1]}.jsonl")
+def jsonl(results: Path, seed: int, cell: str, row: str) -> Path:
+    """The JSONL of one row in one cell and evaluation seed: the first of its places that exists."""
+    task, stem, _, carry_bc, condition = CELLS[cell]
+    if row in CARRY_ROWS:
+        return results / "explore-carry" / f"s{seed}-{carry_bc}-{condition}{CARRY_ROWS[row]}.jsonl"
+    evals, blend, eps = ROWS[row]
+    places = [results / "evals" / f"{stem}-{evals}.jsonl"] if seed == 0 else []
+    places.append(results / "blend" / f"s{seed}-{cell}-{blend}.jsonl")
+    if eps is not None:
+        places.append(results / "eps-quantile" / f"{cell}-{eps}-s{seed}.jsonl")
+    return next((p for p in places if p.exists()), places[0])
 
 
 def read(path: Path) -> list[dict]:
     if not path.exists():
-        raise SystemExit(f"{path} is missing: run `b2m reproduce` (seed 0) or benchmarks/blend_variants.sh "
-                         "(other seeds) for this row first")
+        raise SystemExit(f"{path} is missing: run `b2m reproduce` (seed 0), benchmarks/blend_variants.sh, "
+                         "eps_quantile.py or explore_carry.sh (other seeds and rows) for this row first")
     return [json.loads(line) for line in path.read_text().splitlines()]
 
 
-def pair_cell(results: Path, seeds: list[int], cell: str, row: str) -> dict:
+def pair_cell(results: Path, seeds: list[int], cell: str, row: str, against: str = "bc") -> dict:
     key = CELLS[cell][2]
     groups: dict[str, list[dict]] = {g: [] for g in GROUPS}
     for s in seeds:
-        bc_path, r_path = files(results, s, cell, row)
-        bc, r = read(bc_path), read(r_path)
-        if [e["seed"] for e in bc] != [e["seed"] for e in r]:
-            raise SystemExit(f"{bc_path} and {r_path} ran other episodes: they cannot be paired")
-        for a, b in zip(bc, r):
-            g = {(True, True): "both", (True, False): "only BC", (False, True): "only BC+R",
+        a_path, r_path = jsonl(results, s, cell, against), jsonl(results, s, cell, row)
+        a_eps, r = read(a_path), read(r_path)
+        if [e["seed"] for e in a_eps] != [e["seed"] for e in r]:
+            raise SystemExit(f"{a_path} and {r_path} ran other episodes: they cannot be paired")
+        for a, b in zip(a_eps, r):
+            g = {(True, True): "both", (True, False): "only A", (False, True): "only B",
                  (False, False): "neither"}[bool(a[key]), bool(b[key])]
             groups[g].append(b)
     out = {"cell": cell, "task": CELLS[cell][0], "episodes": sum(map(len, groups.values())),
-           "mcnemar_p": mcnemar_p(len(groups["only BC+R"]), len(groups["only BC"]))}
+           "mcnemar_p": mcnemar_p(len(groups["only B"]), len(groups["only A"]))}
     for g, eps in groups.items():
         low = np.array([e["rho_bar_min"] for e in eps])
         out[g] = {"episodes": len(eps),
@@ -74,15 +87,17 @@ def pair_cell(results: Path, seeds: list[int], cell: str, row: str) -> dict:
     return out
 
 
-def table(cells: list[dict], row: str, seeds: list[int]) -> list[str]:
-    lines = [f"BC against BC+R {row}, the same episodes, evaluation seeds {seeds}. Each group: episodes; "
-             "the median over them of the lowest `rho_bar` of BC+R's episode; the share of them in which "
+def table(cells: list[dict], row: str, seeds: list[int], against: str = "bc") -> list[str]:
+    a_name, b_name = ("BC", f"BC+R {row}") if against == "bc" else (against, row)
+    heads = ["both", f"only {a_name}", f"only {b_name}", "neither"]
+    lines = [f"{a_name} against {b_name}, the same episodes, evaluation seeds {seeds}. Each group: episodes; "
+             f"the median over them of the lowest `rho_bar` of {b_name}'s episode; the share of them in which "
              "it fell below 0.5 (recovery in charge).", "",
-             "| cell | episodes | " + " | ".join(GROUPS) + " | BC+R - BC | McNemar p |", "|---" * 8 + "|"]
+             "| cell | episodes | " + " | ".join(heads) + f" | {b_name} - {a_name} | McNemar p |", "|---" * 8 + "|"]
     for c in cells:
         parts = [f"{c[g]['episodes']}" + ("" if c[g]["episodes"] == 0 else
                  f" ({c[g]['gate_min_median']:.2f}; {100 * c[g]['gate_below_half']:.0f}%)") for g in GROUPS]
-        diff = 100 * (c["only BC+R"]["episodes"] - c["only BC"]["episodes"]) / c["episodes"]
+        diff = 100 * (c["only B"]["episodes"] - c["only A"]["episodes"]) / c["episodes"]
         lines.append(f"| {c['cell']} | {c['episodes']} | " + " | ".join(parts) + f" | {diff:+.1f} | {c['mcnemar_p']:.2g} |")
     return lines
 
@@ -91,16 +106,21 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--results", type=Path, default=Path("results"))
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    ap.add_argument("--row", choices=sorted(ROWS), default="linear")
+    rows = sorted(ROWS) + sorted(CARRY_ROWS)
+    ap.add_argument("--row", choices=rows, default="linear")
+    ap.add_argument("--against", choices=rows, default="bc", help="the reference row (A in the table)")
     ap.add_argument("--cells", nargs="+", choices=list(CELLS), default=list(CELLS))
     ap.add_argument("--tag", default="", help="appended to the output names (e.g. the machine)")
     a = ap.parse_args()
-    cells = [pair_cell(a.results, a.seeds, c, a.row) for c in a.cells]
-    lines = table(cells, a.row, a.seeds)
+    if a.row == a.against:
+        ap.error(f"--row and --against are both {a.row!r}: pick two different rows")
+    cells = [pair_cell(a.results, a.seeds, c, a.row, a.against) for c in a.cells]
+    lines = table(cells, a.row, a.seeds, a.against)
     print("\n".join(lines))
-    name = f"paired-{a.row}" + (f"-{a.tag}" if a.tag else "")
+    name = f"paired-{a.row}" + ("" if a.against == "bc" else f"-vs-{a.against}") + (f"-{a.tag}" if a.tag else "")
     out = Path("benchmarks/results") / name
-    write_json(out.with_suffix(".json"), {"results": str(a.results), "seeds": a.seeds, "row": a.row, "cells": cells})
+    write_json(out.with_suffix(".json"), {"results": str(a.results), "seeds": a.seeds, "row": a.row,
+                                          "against": a.against, "cells": cells})
     write_text(out.with_suffix(".md"), "\n".join(lines) + "\n")
     print(f"wrote {out}.json and .md")
 
