@@ -12,32 +12,36 @@
 # (<results>/runs/density-push-carry[P]) and evaluates push nominal on the same seeds. Stages whose output exists are reused.
 # BLEND=tangent and/or PERSIST=K pass `--blend` / `--gate-persist` to BC+R (names end in -tangent / -pK):
 #   BLEND=tangent bash benchmarks/explore_carry.sh results 0.6 0 1 2 3 4
+# ENC_SEED=S trains the encoder (and both densities) with training seed S instead of 0, on the same data
+# (runs and JSONs end in -sS): ENC_SEED=1 bash benchmarks/explore_carry.sh results 0.6 3 4
 set -euo pipefail
 R=${1:-results}; P=${2:-0.6}; shift 2 || shift $#
 SEEDS=${*:-3 4}
 BLEND=${BLEND:-linear}; PERSIST=${PERSIST:-1}
 TAG=$( [ $BLEND = linear ] || echo -$BLEND )$( [ $PERSIST = 1 ] || echo -p$PERSIST )
 export MUJOCO_GL=egl
-B=.venv/bin/b2m; RUNS=$R/runs; N=carry$( [ $P = 0.6 ] || echo $P ); DATA=$R/data/explore-$N.hdf5; ENC=$RUNS/encoder-$N; OUT=$R/explore-$N
+ENC_SEED=${ENC_SEED:-0}
+B=.venv/bin/b2m; RUNS=$R/runs; D=carry$( [ $P = 0.6 ] || echo $P ); DATA=$R/data/explore-$D.hdf5
+N=$D$( [ $ENC_SEED = 0 ] || echo -s$ENC_SEED ); ENC=$RUNS/encoder-$N; OUT=$R/explore-$N
 mkdir -p $OUT
 source benchmarks/common.sh
 [ -f $DATA ] || $B collect explore --carry-prob $P --out $DATA
-[ -f $ENC/model.safetensors ] || $B train encoder --data $DATA --out $ENC --steps 3000 --seed 0 --overwrite \
+[ -f $ENC/model.safetensors ] || $B train encoder --data $DATA --out $ENC --steps 3000 --seed $ENC_SEED --overwrite \
     --diagnose-data $R/data/pick-and-drop.hdf5 $R/data/push.hdf5 2>&1 | tr '\r' '\n' | grep -a "^encoder"
-train_density $R/data/pick-and-drop.hdf5 $ENC $RUNS/density-pick-and-drop-$N
-train_density $R/data/push.hdf5 $ENC $RUNS/density-push-$N
-.venv/bin/python benchmarks/encoder_regions.py --results $R --encoders encoder encoder-$N --explore explore explore-$N --tag $N
+train_density $R/data/pick-and-drop.hdf5 $ENC $RUNS/density-pick-and-drop-$N --seed $ENC_SEED
+train_density $R/data/push.hdf5 $ENC $RUNS/density-push-$N --seed $ENC_SEED
+.venv/bin/python benchmarks/encoder_regions.py --results $R --encoders encoder encoder-$N --explore explore explore-$D --tag $N
 for s in $SEEDS; do
   for c in nominal perturbed; do
     for pol in bc-pick-and-drop bc-pick-and-drop-shift1; do
       f=$OUT/s$s-$pol-$c$TAG.json
       [ -f $f ] || $B eval --task pick-and-drop --condition $c --policy $RUNS/$pol --encoder $ENC \
           --density $RUNS/density-pick-and-drop-$N --blend $BLEND --gate-persist $PERSIST --seed $s --out $f > /dev/null
-      show $f "seed $s $pol $c BC+R $BLEND$TAG, encoder on D' with carries ($P):"
+      show $f "seed $s $pol $c BC+R $BLEND${TAG#-$BLEND}, encoder on D' with carries ($P):"
     done
   done
   f=$OUT/s$s-bc-push-nominal$TAG.json
   [ -f $f ] || $B eval --task push --condition nominal --policy $RUNS/bc-push --encoder $ENC \
       --density $RUNS/density-push-$N --blend $BLEND --gate-persist $PERSIST --seed $s --out $f > /dev/null
-  show $f "seed $s bc-push nominal BC+R $BLEND$TAG, encoder on D' with carries ($P):"
+  show $f "seed $s bc-push nominal BC+R $BLEND${TAG#-$BLEND}, encoder on D' with carries ($P):"
 done

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from b2m.evaluate.rollout import mcnemar_p
+from b2m.evaluate.rollout import mcnemar_p, wilson
 from b2m.models.checkpoint import write_json, write_text
 
 # cell label -> (task, file stem in <results>/evals, success key, BC run of explore_carry.sh, its condition)
@@ -40,8 +40,9 @@ CELLS = {
 # row -> (suffix of the seed-0 file in evals/, suffix in blend/, suffix in eps-quantile/); None: not there
 ROWS = {"bc": ("BC", "bc", "bc"), "linear": ("BCpR", "linear", "q0.02"),
         "tangent": ("BCpR-tangent", "tangent", None), "persist3": ("BCpR-persist", "linear-p3", None)}
-# row -> suffix of explore_carry.sh's files
-CARRY_ROWS = {"carry": "", "carry-tangent": "-tangent", "carry-persist3": "-p3"}
+# row -> (folder under <results>, suffix) of explore_carry.sh's files; -s1: its encoder with training seed 1 (ENC_SEED=1)
+CARRY_ROWS = {f"carry{s}{r}": (f"explore-carry{s}", suffix) for s in ("", "-s1")
+              for r, suffix in (("", ""), ("-tangent", "-tangent"), ("-persist3", "-p3"))}
 GROUPS = ("both", "only A", "only B", "neither")
 
 
@@ -49,7 +50,8 @@ def jsonl(results: Path, seed: int, cell: str, row: str) -> Path:
     """The JSONL of one row in one cell and evaluation seed: the first of its places that exists."""
     task, stem, _, carry_bc, condition = CELLS[cell]
     if row in CARRY_ROWS:
-        return results / "explore-carry" / f"s{seed}-{carry_bc}-{condition}{CARRY_ROWS[row]}.jsonl"
+        folder, suffix = CARRY_ROWS[row]
+        return results / folder / f"s{seed}-{carry_bc}-{condition}{suffix}.jsonl"
     evals, blend, eps = ROWS[row]
     places = [results / "evals" / f"{stem}-{evals}.jsonl"] if seed == 0 else []
     places.append(results / "blend" / f"s{seed}-{cell}-{blend}.jsonl")
@@ -79,6 +81,9 @@ def pair_cell(results: Path, seeds: list[int], cell: str, row: str, against: str
             groups[g].append(b)
     out = {"cell": cell, "task": CELLS[cell][0], "episodes": sum(map(len, groups.values())),
            "mcnemar_p": mcnemar_p(len(groups["only B"]), len(groups["only A"]))}
+    for side, solved in (("A", ("both", "only A")), ("B", ("both", "only B"))):
+        k = sum(len(groups[g]) for g in solved)
+        out[f"rate_{side}"] = {"successes": k, "rate": k / out["episodes"], "ci95": list(wilson(k, out["episodes"]))}
     for g, eps in groups.items():
         low = np.array([e["rho_bar_min"] for e in eps])
         out[g] = {"episodes": len(eps),
@@ -93,12 +98,15 @@ def table(cells: list[dict], row: str, seeds: list[int], against: str = "bc") ->
     lines = [f"{a_name} against {b_name}, the same episodes, evaluation seeds {seeds}. Each group: episodes; "
              f"the median over them of the lowest `rho_bar` of {b_name}'s episode; the share of them in which "
              "it fell below 0.5 (recovery in charge).", "",
-             "| cell | episodes | " + " | ".join(heads) + f" | {b_name} - {a_name} | McNemar p |", "|---" * 8 + "|"]
+             "| cell | episodes | " + f"{a_name} % | {b_name} % | " + " | ".join(heads) +
+             f" | {b_name} - {a_name} | McNemar p |", "|---" * 10 + "|"]
     for c in cells:
         parts = [f"{c[g]['episodes']}" + ("" if c[g]["episodes"] == 0 else
                  f" ({c[g]['gate_min_median']:.2f}; {100 * c[g]['gate_below_half']:.0f}%)") for g in GROUPS]
         diff = 100 * (c["only B"]["episodes"] - c["only A"]["episodes"]) / c["episodes"]
-        lines.append(f"| {c['cell']} | {c['episodes']} | " + " | ".join(parts) + f" | {diff:+.1f} | {c['mcnemar_p']:.2g} |")
+        rates = [f"{100 * r['rate']:.1f} [{100 * r['ci95'][0]:.0f}, {100 * r['ci95'][1]:.0f}]"
+                 for r in (c["rate_A"], c["rate_B"])]
+        lines.append(f"| {c['cell']} | {c['episodes']} | " + " | ".join(rates + parts) + f" | {diff:+.1f} | {c['mcnemar_p']:.2g} |")
     return lines
 
 
