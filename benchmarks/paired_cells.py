@@ -48,7 +48,7 @@ GROUPS = ("both", "only A", "only B", "neither")
 
 def jsonl(results: Path, seed: int, cell: str, row: str) -> Path:
     """The JSONL of one row in one cell and evaluation seed: the first of its places that exists."""
-    task, stem, _, carry_bc, condition = CELLS[cell]
+    _, stem, _, carry_bc, condition = CELLS[cell]
     if row in CARRY_ROWS:
         folder, suffix = CARRY_ROWS[row]
         return results / folder / f"s{seed}-{carry_bc}-{condition}{suffix}.jsonl"
