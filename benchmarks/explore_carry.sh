@@ -31,17 +31,15 @@ source benchmarks/common.sh
 train_density $R/data/pick-and-drop.hdf5 $ENC $RUNS/density-pick-and-drop-$N --seed $ENC_SEED
 train_density $R/data/push.hdf5 $ENC $RUNS/density-push-$N --seed $ENC_SEED
 .venv/bin/python benchmarks/encoder_regions.py --results $R --encoders encoder encoder-$N --explore explore explore-$D --tag $N
+cell() {  # seed, task, BC run, condition: one BC+R eval on the new encoder (skipped if its JSON exists)
+  local s=$1 task=$2 pol=$3 c=$4 f=$OUT/s$1-$3-$4$TAG.json
+  [ -f $f ] || $B eval --task $task --condition $c --policy $RUNS/$pol --encoder $ENC \
+      --density $RUNS/density-$task-$N --blend $BLEND --gate-persist $PERSIST --seed $s --out $f > /dev/null
+  show $f "seed $s $pol $c BC+R $BLEND${TAG#-$BLEND}, encoder on D' with carries ($P):"
+}
 for s in $SEEDS; do
   for c in nominal perturbed; do
-    for pol in bc-pick-and-drop bc-pick-and-drop-shift1; do
-      f=$OUT/s$s-$pol-$c$TAG.json
-      [ -f $f ] || $B eval --task pick-and-drop --condition $c --policy $RUNS/$pol --encoder $ENC \
-          --density $RUNS/density-pick-and-drop-$N --blend $BLEND --gate-persist $PERSIST --seed $s --out $f > /dev/null
-      show $f "seed $s $pol $c BC+R $BLEND${TAG#-$BLEND}, encoder on D' with carries ($P):"
-    done
+    for pol in bc-pick-and-drop bc-pick-and-drop-shift1; do cell $s pick-and-drop $pol $c; done
   done
-  f=$OUT/s$s-bc-push-nominal$TAG.json
-  [ -f $f ] || $B eval --task push --condition nominal --policy $RUNS/bc-push --encoder $ENC \
-      --density $RUNS/density-push-$N --blend $BLEND --gate-persist $PERSIST --seed $s --out $f > /dev/null
-  show $f "seed $s bc-push nominal BC+R $BLEND${TAG#-$BLEND}, encoder on D' with carries ($P):"
+  cell $s push bc-push nominal
 done
