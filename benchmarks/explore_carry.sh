@@ -14,6 +14,10 @@
 #   BLEND=tangent bash benchmarks/explore_carry.sh results 0.6 0 1 2 3 4
 # ENC_SEED=S trains the encoder (and both densities) with training seed S instead of 0, on the same data
 # (runs and JSONs end in -sS): ENC_SEED=1 bash benchmarks/explore_carry.sh results 0.6 3 4
+# P=0 is the control: the reproduction's own D' (<results>/data/explore.hdf5, never lifted), with names -default;
+# with ENC_SEED=0 that is the reproduction's encoder itself, so use it with another seed:
+#   ENC_SEED=1 bash benchmarks/explore_carry.sh results 0 3 4
+# PUSH=0 skips the push density and the push cells.
 set -euo pipefail
 R=${1:-results}; P=${2:-0.6}; shift 2 || shift $#
 SEEDS=${*:-3 4}
@@ -21,7 +25,12 @@ BLEND=${BLEND:-linear}; PERSIST=${PERSIST:-1}
 TAG=$( [ $BLEND = linear ] || echo -$BLEND )$( [ $PERSIST = 1 ] || echo -p$PERSIST )
 export MUJOCO_GL=egl
 ENC_SEED=${ENC_SEED:-0}
-B=.venv/bin/b2m; RUNS=$R/runs; D=carry$( [ $P = 0.6 ] || echo $P ); DATA=$R/data/explore-$D.hdf5
+PUSH=${PUSH:-1}
+B=.venv/bin/b2m; RUNS=$R/runs; D=carry$( [ $P = 0.6 ] || echo $P ); DATA=$R/data/explore-$D.hdf5; XD=explore-$D
+if [ $P = 0 ]; then
+  [ $ENC_SEED != 0 ] || { echo "P=0 with ENC_SEED=0 is <results>/runs/encoder itself: give ENC_SEED another seed" >&2; exit 2; }
+  D=default; DATA=$R/data/explore.hdf5; XD=explore
+fi
 N=$D$( [ $ENC_SEED = 0 ] || echo -s$ENC_SEED ); ENC=$RUNS/encoder-$N; OUT=$R/explore-$N
 mkdir -p $OUT
 source benchmarks/common.sh
@@ -29,17 +38,17 @@ source benchmarks/common.sh
 [ -f $ENC/model.safetensors ] || $B train encoder --data $DATA --out $ENC --steps 3000 --seed $ENC_SEED --overwrite \
     --diagnose-data $R/data/pick-and-drop.hdf5 $R/data/push.hdf5 2>&1 | tr '\r' '\n' | grep -a "^encoder"
 train_density $R/data/pick-and-drop.hdf5 $ENC $RUNS/density-pick-and-drop-$N --seed $ENC_SEED
-train_density $R/data/push.hdf5 $ENC $RUNS/density-push-$N --seed $ENC_SEED
-.venv/bin/python benchmarks/encoder_regions.py --results $R --encoders encoder encoder-$N --explore explore explore-$D --tag $N
+[ $PUSH = 0 ] || train_density $R/data/push.hdf5 $ENC $RUNS/density-push-$N --seed $ENC_SEED
+.venv/bin/python benchmarks/encoder_regions.py --results $R --encoders encoder encoder-$N --explore explore $XD --tag $N
 cell() {  # seed, task, BC run, condition: one BC+R eval on the new encoder (skipped if its JSON exists)
   local s=$1 task=$2 pol=$3 c=$4 f=$OUT/s$1-$3-$4$TAG.json
   [ -f $f ] || $B eval --task $task --condition $c --policy $RUNS/$pol --encoder $ENC \
       --density $RUNS/density-$task-$N --blend $BLEND --gate-persist $PERSIST --seed $s --out $f > /dev/null
-  show $f "seed $s $pol $c BC+R $BLEND${TAG#-$BLEND}, encoder on D' with carries ($P):"
+  show $f "seed $s $pol $c BC+R $BLEND${TAG#-$BLEND}, encoder $N:"
 }
 for s in $SEEDS; do
   for c in nominal perturbed; do
     for pol in bc-pick-and-drop bc-pick-and-drop-shift1; do cell $s pick-and-drop $pol $c; done
   done
-  cell $s push bc-push nominal
+  [ $PUSH = 0 ] || cell $s push bc-push nominal
 done
