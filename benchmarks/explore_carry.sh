@@ -26,11 +26,14 @@ TAG=$( [ $BLEND = linear ] || echo -$BLEND )$( [ $PERSIST = 1 ] || echo -p$PERSI
 export MUJOCO_GL=egl
 ENC_SEED=${ENC_SEED:-0}
 PUSH=${PUSH:-1}
-B=.venv/bin/b2m; RUNS=$R/runs; D=carry$( [ $P = 0.6 ] || echo $P ); DATA=$R/data/explore-$D.hdf5; XD=explore-$D
+B=.venv/bin/b2m; RUNS=$R/runs
 if [ $P = 0 ]; then
   [ $ENC_SEED != 0 ] || { echo "P=0 with ENC_SEED=0 is <results>/runs/encoder itself: give ENC_SEED another seed" >&2; exit 2; }
-  D=default; DATA=$R/data/explore.hdf5; XD=explore
+  D=default; XD=explore
+else
+  D=carry$( [ $P = 0.6 ] || echo $P ); XD=explore-$D
 fi
+DATA=$R/data/$XD.hdf5
 N=$D$( [ $ENC_SEED = 0 ] || echo -s$ENC_SEED ); ENC=$RUNS/encoder-$N; OUT=$R/explore-$N
 mkdir -p $OUT
 source benchmarks/common.sh

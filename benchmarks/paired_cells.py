@@ -44,7 +44,7 @@ ROWS = {"bc": ("BC", "bc", "bc"), "linear": ("BCpR", "linear", "q0.02"),
 # row -> (folder under <results>, suffix) of explore_carry.sh's files; -sS: its encoder with training seed S
 # (ENC_SEED=S); default-sS: the control, the default D' with encoder seed S (P=0)
 CARRY_ROWS = {f"{d}{s}{r}": (f"explore-{d}{s}", suffix)
-              for d, seeds in (("carry", ("", "-s1", "-s2", "-s3")), ("default", ("-s1", "-s2", "-s3")))
+              for d, seeds in (("carry", ("", "-s1", "-s2")), ("default", ("-s1", "-s2")))
               for s in seeds for r, suffix in (("", ""), ("-tangent", "-tangent"), ("-persist3", "-p3"))}
 GROUPS = ("both", "only A", "only B", "neither")
 
