@@ -18,6 +18,8 @@
 # with ENC_SEED=0 that is the reproduction's encoder itself, so use it with another seed:
 #   ENC_SEED=1 bash benchmarks/explore_carry.sh results 0 3 4
 # PUSH=0 skips the push density and the push cells.
+# SELECT=equivariance keeps the encoder checkpoint with the least valid equivariance residual instead of the least
+# valid loss (`b2m train encoder --select-on`; names end in -eq): SELECT=equivariance ENC_SEED=2 bash ... results 0 3 4
 set -euo pipefail
 R=${1:-results}; P=${2:-0.6}; shift 2 || shift $#
 SEEDS=${*:-3 4}
@@ -26,19 +28,20 @@ TAG=$( [ $BLEND = linear ] || echo -$BLEND )$( [ $PERSIST = 1 ] || echo -p$PERSI
 export MUJOCO_GL=egl
 ENC_SEED=${ENC_SEED:-0}
 PUSH=${PUSH:-1}
+SELECT=${SELECT:-loss}
 B=.venv/bin/b2m; RUNS=$R/runs
 if [ $P = 0 ]; then
-  [ $ENC_SEED != 0 ] || { echo "P=0 with ENC_SEED=0 is <results>/runs/encoder itself: give ENC_SEED another seed" >&2; exit 2; }
+  [ $ENC_SEED != 0 ] || [ $SELECT != loss ] || { echo "P=0 with ENC_SEED=0 is <results>/runs/encoder itself: give ENC_SEED another seed" >&2; exit 2; }
   D=default; XD=explore
 else
   D=carry$( [ $P = 0.6 ] || echo $P ); XD=explore-$D
 fi
 DATA=$R/data/$XD.hdf5
-N=$D$( [ $ENC_SEED = 0 ] || echo -s$ENC_SEED ); ENC=$RUNS/encoder-$N; OUT=$R/explore-$N
+N=$D$( [ $ENC_SEED = 0 ] || echo -s$ENC_SEED )$( [ $SELECT = loss ] || echo -eq ); ENC=$RUNS/encoder-$N; OUT=$R/explore-$N
 mkdir -p $OUT
 source benchmarks/common.sh
 [ -f $DATA ] || $B collect explore --carry-prob $P --out $DATA
-[ -f $ENC/model.safetensors ] || $B train encoder --data $DATA --out $ENC --steps 3000 --seed $ENC_SEED --overwrite \
+[ -f $ENC/model.safetensors ] || $B train encoder --data $DATA --out $ENC --steps 3000 --seed $ENC_SEED --select-on $SELECT --overwrite \
     --diagnose-data $R/data/pick-and-drop.hdf5 $R/data/push.hdf5 2>&1 | tr '\r' '\n' | grep -a "^encoder"
 train_density $R/data/pick-and-drop.hdf5 $ENC $RUNS/density-pick-and-drop-$N --seed $ENC_SEED
 [ $PUSH = 0 ] || train_density $R/data/push.hdf5 $ENC $RUNS/density-push-$N --seed $ENC_SEED

@@ -189,14 +189,60 @@ def test_auto_precision_follows_the_cpu(monkeypatch, tmp_path):
         TrainPolicyConfig(precision="fp16")
 
 
+def test_encoder_diagnostics_separate_the_start_offset(runs, tiny_demos):
+    from b2m.data import open_dataset
+    from b2m.data.arrays import FlatEpisodes
+    from b2m.train.diagnostics import measure
+    from b2m.train.encoder import load_encoder
+
+    encoder = load_encoder(runs[0])
+    with open_dataset(tiny_demos) as ds:
+        eps = FlatEpisodes.load(ds, ds.episodes)
+    before, z = measure(encoder, eps)
+    with torch.no_grad():
+        encoder.head[-1].bias += torch.tensor([0.05, 0.0, 0.0])  # every latent 5 cm along x
+    after, z2 = measure(encoder, eps)
+    np.testing.assert_allclose(z2, z + [0.05, 0.0, 0.0], atol=1e-6)
+    # the offset moves where the first images land and the plain latent error, not the error from the start
+    assert after["latent_error_from_start_cm_median"] == pytest.approx(before["latent_error_from_start_cm_median"], abs=1e-3)
+    assert after["residual_fraction"] == pytest.approx(before["residual_fraction"], abs=1e-5)
+    assert after["start_error_cm_median"] == pytest.approx(
+        float(np.median(np.linalg.norm(z[eps.starts] + [0.05, 0.0, 0.0], axis=1)) * 100), abs=1e-3)
+    assert after["latent_error_cm_median"] != pytest.approx(before["latent_error_cm_median"], abs=1e-2)
+
+
 def test_encoder_config_errors():
     from b2m.config import TrainEncoderConfig
 
     for kwargs, msg in (({"channels": 0}, "--channels must be >= 1"), ({"max_horizon": 0}, "--max-horizon must be >= 1"),
                         ({"anchor_weight": -1.0}, "--anchor-weight must be >= 0"),
-                        ({"augment_shift": -1}, "--augment-shift must be >= 0")):
+                        ({"augment_shift": -1}, "--augment-shift must be >= 0"),
+                        ({"select_on": "last"}, "--select-on must be one of loss, equivariance")):
         with pytest.raises(ValueError, match=msg):
             TrainEncoderConfig(**kwargs)
+
+
+@pytest.mark.parametrize("select_on", ["equivariance", "loss"])
+def test_encoder_keeps_the_checkpoint_its_criterion_picks(runs, tiny_explore, tmp_path, capsys, select_on):
+    enc = runs[0]
+    args = ["train", "encoder", "--data", str(tiny_explore), "--out", str(tmp_path / "enc"), "--eval-every", "5",
+            "--batch-size", "16", "--channels", "16"]
+    if select_on != "equivariance":  # the module's encoder was trained with the default, 'equivariance'
+        enc = tmp_path / "enc"
+        assert main(args + ["--steps", "30", "--select-on", select_on]) == 0
+        # a run from before the field existed picked on its loss: resuming it with the default now is refused
+        cfg = json.loads((enc / "config.json").read_text())
+        del cfg["train"]["select_on"]
+        (enc / "config.json").write_text(json.dumps(cfg))
+        assert main(args + ["--steps", "40", "--resume"]) == 2
+        assert "select_on ('loss' -> 'equivariance')" in capsys.readouterr().err
+    m = json.loads((enc / "metrics.json").read_text())
+    w = json.loads((enc / "config.json").read_text())["train"]["anchor_weight"]
+    assert json.loads((enc / "config.json").read_text())["train"].get("select_on", "loss") == select_on
+    crit = [v["equiv"] + (w * v["anchor"] if select_on == "loss" else 0.0) for v in m["valid"]]
+    for v, c in zip(m["valid"], crit):
+        assert v["metric"] == pytest.approx(c, rel=1e-6)
+    assert m["best_step"] == m["valid"][int(np.argmin(crit))]["step"]
 
 
 def test_shared_shift_moves_both_frames_of_a_pair_alike():

@@ -164,6 +164,9 @@ def _check_train(steps: int, batch_size: int, lr: float, eval_every: int, precis
         raise ValueError(f"--eval-every must be >= 1, got {eval_every}")
 
 
+ENCODER_SELECT_ON = ("loss", "equivariance")
+
+
 @dataclass(frozen=True)
 class TrainEncoderConfig:
     """Train the equivariant encoder E on task-agnostic exploration data."""
@@ -192,6 +195,13 @@ class TrainEncoderConfig:
     accurate offline, but BC+R lost about 10 nominal points with it (docs/results.md, "A narrower encoder")."""
     eval_every: int = 250
     """Evaluate on the valid episodes (and keep the best) every this many steps."""
+    select_on: str = "equivariance"
+    """What picks the kept checkpoint on the valid episodes (both are logged in metrics.json): 'equivariance' (b2m's,
+    the default), the mean squared residual; 'loss', the training objective, which adds anchor_weight x mean
+    ||E(o_0)||^2 of the valid episodes' first images: one image in the default D', whose error can outweigh thousands
+    of residuals. With 'loss' encoder seed 2 kept its step-750 checkpoint (held-out explore median 4.90 cm, 7.5% drop
+    after a push); with 'equivariance' step 2250 (2.23 cm, 22.5%); seed 0 keeps the same checkpoint with either
+    (docs/results.md, "The encoder's checkpoint")."""
     precision: str = "fp32"
     """Training arithmetic: 'fp32'; 'bf16' runs the convolutions under bfloat16 autocast (heads, losses, weights and
     validation stay fp32; faster on CPUs with AMX, less accurate, see the README); 'auto': bf16 where the CPU has
@@ -215,6 +225,8 @@ class TrainEncoderConfig:
             raise ValueError(f"--channels must be >= 1 (the paper: 64), got {self.channels}")
         if self.augment_shift < 0:
             raise ValueError(f"--augment-shift must be >= 0 (pixels; 0: none), got {self.augment_shift}")
+        if self.select_on not in ENCODER_SELECT_ON:
+            raise ValueError(f"--select-on must be one of {', '.join(ENCODER_SELECT_ON)}, got {self.select_on!r}")
 
 
 # The names of `b2m.models.policy.BACKBONES`, kept here so that parsing a config does not import torch

@@ -107,6 +107,7 @@ PRESETS = {
 # At that value the field stays out of the stage hash, so existing folders keep their finished stages.
 # A dotted name is a field of a nested config (EvalConfig.perturbation).
 HASH_NEUTRAL: dict[tuple[str, str], Any] = {("TrainEncoderConfig", "augment_shift"): 0,
+                                             ("TrainEncoderConfig", "select_on"): "loss",
                                              ("TrainPolicyConfig", "ema_decay"): 0.0,
                                              ("TrainPolicyConfig", "release_open_quantile"): 0.0,
                                              ("EvalConfig", "gate_hysteresis"): 0.0,

@@ -83,6 +83,8 @@ def set_threads() -> None:
 
 # What a resumed run may change: how long it trains and how often it is evaluated.
 RESUMABLE_CHANGES = frozenset({"steps", "eval_every", "resume", "overwrite", "out"})
+# What a run started before a field existed ran with, where that is not the field's default now.
+BEFORE_FIELD = {"select_on": "loss"}
 
 
 def check_resume(cfg: Any) -> None:
@@ -97,7 +99,7 @@ def check_resume(cfg: Any) -> None:
     before = json.loads(cfg_path.read_text()).get("train", {})
     # A run started before a field existed ran with that field's default (new fields keep the old behaviour).
     defaults = {f.name: f.default for f in fields(cfg) if isinstance(f.default, (bool, int, float, str))}
-    before = {**defaults, **before}
+    before = {**defaults, **{k: v for k, v in BEFORE_FIELD.items() if k in defaults}, **before}
     now = to_json_dict(cfg)
     changed = []
     for key, value in now.items():

@@ -23,12 +23,18 @@ def measure(encoder, eps: FlatEpisodes) -> tuple[dict[str, float], np.ndarray]:
     z = encode_all(encoder, eps).numpy()
     rel = eps.ee_pos - eps.ee_pos[eps.first_index]  # ee_pos(s) - ee_pos(o_0)
     err = np.linalg.norm(z - rel, axis=1) * 100
+    # Where each episode's first image lands (the anchor's miss), and the error once that offset is removed:
+    # the density is conditioned on o_0, so an offset that o_0 sets is one it can absorb.
+    start = np.linalg.norm(z[eps.starts], axis=1) * 100
+    err_from_start = np.linalg.norm(z - z[eps.first_index] - rel, axis=1) * 100
     r, n = _residuals(encoder, TransitionPairs(eps, 3))
     return {
         "episodes": len(eps.lengths),
         "steps": int(eps.lengths.sum()),
         "latent_error_cm_median": float(np.median(err)),
         "latent_error_cm_p90": float(np.percentile(err, 90)),
+        "start_error_cm_median": float(np.median(start)),
+        "latent_error_from_start_cm_median": float(np.median(err_from_start)),
         "residual_mean_cm": float(r.mean() * 100),
         "action_sum_mean_cm": float(n.mean() * 100),
         "residual_fraction": float(r.mean() / n.mean()),

@@ -80,8 +80,12 @@ def run(cfg: TrainEncoderConfig) -> dict[str, Any]:
     def evaluate():
         r, n = _residuals(model, vp)
         z0 = model(valid.to_float(torch.as_tensor(valid.starts)))
-        mse = float((r**2).mean()) + cfg.anchor_weight * float(anchor_loss(z0))
-        return mse, {"residual_mean_cm": float(r.mean() * 100), "residual_fraction": float(r.mean() / n.mean())}
+        equiv, anchor = float((r**2).mean()), float(anchor_loss(z0))
+        # The valid anchor term rests on one image per valid episode (one in the default D'), so it can outweigh
+        # thousands of residuals in 'loss'; 'equivariance' leaves it out of the choice (both are logged).
+        metric = equiv if cfg.select_on == "equivariance" else equiv + cfg.anchor_weight * anchor
+        return metric, {"equiv": equiv, "anchor": anchor, "residual_mean_cm": float(r.mean() * 100),
+                        "residual_fraction": float(r.mean() / n.mean())}
 
     train_cfg = {**to_json_dict(cfg), "image_size": size}
     loop = Loop("encoder", model, train_cfg, batch, loss, evaluate)
@@ -98,7 +102,8 @@ def diagnostics_line(diag: dict[str, Any]) -> str:
     parts = []
     for name, d in diag["datasets"].items():
         parts.append(f"{name}: latent error median {d['latent_error_cm_median']:.2f} cm, "
-                     f"p90 {d['latent_error_cm_p90']:.2f} cm, residual {100 * d['residual_fraction']:.1f}% of ||sum a||")
+                     f"p90 {d['latent_error_cm_p90']:.2f} cm (first images {d['start_error_cm_median']:.2f} cm off the "
+                     f"origin), residual {100 * d['residual_fraction']:.1f}% of ||sum a||")
     return "; ".join(parts)
 
 
