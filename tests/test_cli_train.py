@@ -230,19 +230,20 @@ def test_encoder_keeps_the_checkpoint_its_criterion_picks(runs, tiny_explore, tm
     if select_on != "equivariance":  # the module's encoder was trained with the default, 'equivariance'
         enc = tmp_path / "enc"
         assert main(args + ["--steps", "30", "--select-on", select_on]) == 0
+    train_cfg = json.loads((enc / "config.json").read_text())["train"]
+    assert train_cfg["select_on"] == select_on
+    m, w = json.loads((enc / "metrics.json").read_text()), train_cfg["anchor_weight"]
+    crit = [v["equiv"] + (w * v["anchor"] if select_on == "loss" else 0.0) for v in m["valid"]]
+    for v, c in zip(m["valid"], crit):
+        assert v["metric"] == pytest.approx(c, rel=1e-6)
+    assert m["best_step"] == m["valid"][int(np.argmin(crit))]["step"]
+    if select_on == "loss":
         # a run from before the field existed picked on its loss: resuming it with the default now is refused
         cfg = json.loads((enc / "config.json").read_text())
         del cfg["train"]["select_on"]
         (enc / "config.json").write_text(json.dumps(cfg))
         assert main(args + ["--steps", "40", "--resume"]) == 2
         assert "select_on ('loss' -> 'equivariance')" in capsys.readouterr().err
-    m = json.loads((enc / "metrics.json").read_text())
-    w = json.loads((enc / "config.json").read_text())["train"]["anchor_weight"]
-    assert json.loads((enc / "config.json").read_text())["train"].get("select_on", "loss") == select_on
-    crit = [v["equiv"] + (w * v["anchor"] if select_on == "loss" else 0.0) for v in m["valid"]]
-    for v, c in zip(m["valid"], crit):
-        assert v["metric"] == pytest.approx(c, rel=1e-6)
-    assert m["best_step"] == m["valid"][int(np.argmin(crit))]["step"]
 
 
 def test_shared_shift_moves_both_frames_of_a_pair_alike():
