@@ -18,8 +18,10 @@
 # with ENC_SEED=0 that is the reproduction's encoder itself, so use it with another seed:
 #   ENC_SEED=1 bash benchmarks/explore_carry.sh results 0 3 4
 # PUSH=0 skips the push density and the push cells.
-# SELECT=equivariance keeps the encoder checkpoint with the least valid equivariance residual instead of the least
-# valid loss (`b2m train encoder --select-on`; names end in -eq): SELECT=equivariance ENC_SEED=2 bash ... results 0 3 4
+# SELECT=equivariance keeps the encoder checkpoint with the least valid equivariance residual (`b2m train encoder
+# --select-on`, b2m's default since 2026-12-22; names end in -eq): SELECT=equivariance ENC_SEED=2 bash ... results 0 3 4.
+# This script's default stays SELECT=loss, the rule its earlier runs were trained with, so that their commands still
+# name and reproduce them.
 set -euo pipefail
 R=${1:-results}; P=${2:-0.6}; shift 2 || shift $#
 SEEDS=${*:-3 4}
