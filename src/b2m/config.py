@@ -165,9 +165,6 @@ def _check_train(steps: int, batch_size: int, lr: float, eval_every: int, precis
 
 
 ENCODER_SELECT_ON = ("loss", "equivariance")
-# Initialisations of the paper's plain conv trunk (`b2m.models.common.INITS`, kept here so that parsing a config
-# does not import torch; a test checks that the two agree).
-TRUNK_INITS = ("torch", "he")
 
 
 @dataclass(frozen=True)
@@ -205,12 +202,6 @@ class TrainEncoderConfig:
     of residuals. With 'loss' encoder seed 2 kept its step-750 checkpoint (held-out explore median 4.90 cm, 7.5% drop
     after a push); with 'equivariance' step 2250 (2.23 cm, 22.5%); seed 0 keeps the same checkpoint with either
     (docs/results.md, "The encoder's checkpoint")."""
-    init: str = "torch"
-    """Initial weights of the conv layers and the hidden FC layer: 'torch', torch's default (the paper names no
-    initialisation); 'he', He-normal weights and zero biases (b2m's). This trunk has no normalisation layers, and under
-    torch's default the activations' spread halves at each of the first three layers until the biases dominate: at
-    step 0, 18-21 of the fourth layer's 64 channels and 2-3 of the fifth layer's 8 never fire on any exploration image
-    (He: 0-3 in each layer); trained, 2-7 of those 8 are dead (docs/results.md, "Dead channels in the paper's trunk")."""
     precision: str = "fp32"
     """Training arithmetic: 'fp32'; 'bf16' runs the convolutions under bfloat16 autocast (heads, losses, weights and
     validation stay fp32; faster on CPUs with AMX, less accurate, see the README); 'auto': bf16 where the CPU has
@@ -236,8 +227,6 @@ class TrainEncoderConfig:
             raise ValueError(f"--augment-shift must be >= 0 (pixels; 0: none), got {self.augment_shift}")
         if self.select_on not in ENCODER_SELECT_ON:
             raise ValueError(f"--select-on must be one of {', '.join(ENCODER_SELECT_ON)}, got {self.select_on!r}")
-        if self.init not in TRUNK_INITS:
-            raise ValueError(f"--init must be one of {', '.join(TRUNK_INITS)}, got {self.init!r}")
 
 
 # The names of `b2m.models.policy.BACKBONES`, kept here so that parsing a config does not import torch

@@ -78,23 +78,3 @@ def conv_trunk(image_size: int, channels: int = 64, last_channels: int = 8) -> n
     for cin, cout, st in zip(chans[:-1], chans[1:], trunk_strides(image_size)):
         layers += [nn.Conv2d(cin, cout, 3, stride=st), nn.ReLU()]
     return nn.Sequential(*layers)
-
-
-def he_init_(*modules: nn.Module) -> None:
-    """He-normal weights (fan-in, ReLU gain) and zero biases on every conv and linear layer of ``modules``.
-
-    torch's default (Kaiming-uniform with a = sqrt(5), and biases uniform in +-1/sqrt(fan_in)) does not keep a
-    ReLU layer's output at its input's scale; normalisation layers would restore it, but the paper's trunk has
-    none. On exploration images the spread halves at each of its first three layers (0.11, 0.05, 0.02) until the
-    biases dominate, and 18-21 of the fourth layer's 64 channels are negative on every image: dead before the
-    first step. With the ReLU gain and zero biases the spread stays near 0.2 and each channel fires on some images.
-    """
-    for module in modules:
-        for m in module.modules():
-            if isinstance(m, (nn.Conv2d, nn.Linear)):
-                nn.init.kaiming_normal_(m.weight, nonlinearity="relu")
-                nn.init.zeros_(m.bias)
-
-
-# How a trainer may initialise the paper's trunk (the names are mirrored in b2m.config.TRUNK_INITS).
-INITS = {"torch": lambda *modules: None, "he": he_init_}

@@ -84,7 +84,7 @@ def set_threads() -> None:
 # What a resumed run may change: how long it trains and how often it is evaluated.
 RESUMABLE_CHANGES = frozenset({"steps", "eval_every", "resume", "overwrite", "out"})
 # What a run started before a field existed ran with, where that is not the field's default now.
-BEFORE_FIELD = {"select_on": "loss", "init": "torch"}
+BEFORE_FIELD = {"select_on": "loss"}
 
 
 def check_resume(cfg: Any) -> None:

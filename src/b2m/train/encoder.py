@@ -11,7 +11,6 @@ import torch
 from b2m.config import TrainEncoderConfig, to_json_dict
 from b2m.data.arrays import FlatEpisodes
 from b2m.models.checkpoint import load_model
-from b2m.models.common import INITS
 from b2m.models.encoder import Encoder, EncoderConfig, anchor_loss, equivariance_loss
 from b2m.train.common import Loop, fit, random_shift, shift_offsets, start_run
 
@@ -55,9 +54,7 @@ def run(cfg: TrainEncoderConfig) -> dict[str, Any]:
     split = start_run(cfg)
     train, valid, size = split.train, split.valid, split.image_size
     tp, vp = TransitionPairs(train, cfg.max_horizon), TransitionPairs(valid, cfg.max_horizon)
-    model = Encoder(EncoderConfig(image_size=size, channels=cfg.channels))
-    INITS[cfg.init](model.trunk, model.head[1])  # the layers followed by a ReLU; the output layer keeps torch's
-    model = model.to(memory_format=torch.channels_last)
+    model = Encoder(EncoderConfig(image_size=size, channels=cfg.channels)).to(memory_format=torch.channels_last)
     anchors = torch.as_tensor(train.starts)
 
     def batch(rng: np.random.Generator):
