@@ -20,6 +20,8 @@
 # PUSH=0 skips the push density and the push cells.
 # SELECT=equivariance keeps the encoder checkpoint with the least valid equivariance residual (`b2m train encoder
 # --select-on`, b2m's default since 2026-12-22; names end in -eq): SELECT=equivariance ENC_SEED=2 bash ... results 0 3 4.
+# WARMUP=W ramps the encoder's lr up over its first W steps (`b2m train encoder --warmup-steps`, names end in -wW):
+# SELECT=equivariance WARMUP=200 ENC_SEED=1 bash ... results 0 3 4.
 # This script's default stays SELECT=loss, the rule its earlier runs were trained with, so that their commands still
 # name and reproduce them.
 set -euo pipefail
@@ -31,19 +33,20 @@ export MUJOCO_GL=egl
 ENC_SEED=${ENC_SEED:-0}
 PUSH=${PUSH:-1}
 SELECT=${SELECT:-loss}
+WARMUP=${WARMUP:-0}
 B=.venv/bin/b2m; RUNS=$R/runs
 if [ $P = 0 ]; then
-  [ $ENC_SEED != 0 ] || [ $SELECT != loss ] || { echo "P=0 with ENC_SEED=0 is <results>/runs/encoder itself: give ENC_SEED another seed" >&2; exit 2; }
+  [ $ENC_SEED != 0 ] || [ $SELECT != loss ] || [ $WARMUP != 0 ] || { echo "P=0 with ENC_SEED=0 is <results>/runs/encoder itself: give ENC_SEED another seed" >&2; exit 2; }
   D=default; XD=explore
 else
   D=carry$( [ $P = 0.6 ] || echo $P ); XD=explore-$D
 fi
 DATA=$R/data/$XD.hdf5
-N=$D$( [ $ENC_SEED = 0 ] || echo -s$ENC_SEED )$( [ $SELECT = loss ] || echo -eq ); ENC=$RUNS/encoder-$N; OUT=$R/explore-$N
+N=$D$( [ $ENC_SEED = 0 ] || echo -s$ENC_SEED )$( [ $SELECT = loss ] || echo -eq )$( [ $WARMUP = 0 ] || echo -w$WARMUP ); ENC=$RUNS/encoder-$N; OUT=$R/explore-$N
 mkdir -p $OUT
 source benchmarks/common.sh
 [ -f $DATA ] || $B collect explore --carry-prob $P --out $DATA
-[ -f $ENC/model.safetensors ] || $B train encoder --data $DATA --out $ENC --steps 3000 --seed $ENC_SEED --select-on $SELECT --overwrite \
+[ -f $ENC/model.safetensors ] || $B train encoder --data $DATA --out $ENC --steps 3000 --seed $ENC_SEED --select-on $SELECT --warmup-steps $WARMUP --overwrite \
     --diagnose-data $R/data/pick-and-drop.hdf5 $R/data/push.hdf5 2>&1 | tr '\r' '\n' | grep -a "^encoder"
 train_density $R/data/pick-and-drop.hdf5 $ENC $RUNS/density-pick-and-drop-$N --seed $ENC_SEED
 [ $PUSH = 0 ] || train_density $R/data/push.hdf5 $ENC $RUNS/density-push-$N --seed $ENC_SEED

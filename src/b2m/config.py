@@ -180,7 +180,11 @@ class TrainEncoderConfig:
     batch_size: int = 64
     """Transition pairs per step (the paper: 64)."""
     lr: float = 1e-3
-    """Adam learning rate (the paper: 1e-3)."""
+    """Adam learning rate (the paper: 1e-3), cosine-decayed to a tenth."""
+    warmup_steps: int = 0
+    """b2m's (0: none, the paper's): ramp the lr up linearly over this many first steps. The trunk has no
+    normalisation layers, and at the full lr from step 1 whole channels stop firing on every image early in training
+    (7 of the fifth layer's 8 on encoder seed 1 by step 500); see docs/results.md, "Dead channels in the encoder"."""
     max_horizon: int = 3
     """T is drawn uniformly from {1, ..., max_horizon} (the paper: 3)."""
     anchor_weight: float = 1.0
@@ -219,6 +223,8 @@ class TrainEncoderConfig:
         _check_train(self.steps, self.batch_size, self.lr, self.eval_every, self.precision)
         if self.max_horizon < 1:
             raise ValueError(f"--max-horizon must be >= 1, got {self.max_horizon}")
+        if not 0 <= self.warmup_steps < self.steps:
+            raise ValueError(f"--warmup-steps must be in [0, --steps), got {self.warmup_steps} (--steps {self.steps})")
         if self.anchor_weight < 0:
             raise ValueError(f"--anchor-weight must be >= 0, got {self.anchor_weight}")
         if self.channels < 1:

@@ -108,6 +108,7 @@ PRESETS = {
 # A dotted name is a field of a nested config (EvalConfig.perturbation).
 HASH_NEUTRAL: dict[tuple[str, str], Any] = {("TrainEncoderConfig", "augment_shift"): 0,
                                              ("TrainEncoderConfig", "select_on"): "loss",
+                                             ("TrainEncoderConfig", "warmup_steps"): 0,
                                              ("TrainPolicyConfig", "ema_decay"): 0.0,
                                              ("TrainPolicyConfig", "release_open_quantile"): 0.0,
                                              ("EvalConfig", "gate_hysteresis"): 0.0,

@@ -218,8 +218,10 @@ class WeightAverage:
 
 
 def fit(loop: Loop, out: Path, steps: int, lr: float, eval_every: int, resume: bool = False,
-        desc: str = "train", precision: str = "fp32", ema_decay: float = 0.0) -> dict[str, Any]:
+        desc: str = "train", precision: str = "fp32", ema_decay: float = 0.0, warmup_steps: int = 0) -> dict[str, Any]:
     """Train ``loop.model`` with Adam (cosine-decayed lr) for ``steps`` steps, keeping the best on validation.
+
+    ``warmup_steps`` > 0 ramps the lr up linearly over the first that many steps (see :func:`cosine_lr`).
 
     ``precision`` 'bf16' computes the training losses under bfloat16 autocast (the models
     keep their heads in fp32, see ``fp32_head``); weights, Adam and validation stay fp32.
@@ -280,7 +282,7 @@ def fit(loop: Loop, out: Path, steps: int, lr: float, eval_every: int, resume: b
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
                 loss, logs = loop.loss(batch)
             for group in opt.param_groups:
-                group["lr"] = cosine_lr(lr, step, steps)
+                group["lr"] = cosine_lr(lr, step, steps, warmup=warmup_steps)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -333,10 +335,14 @@ def recalibrate_run(run: Path, kind: str, data: Path | None, updates: dict[str, 
     return calib
 
 
-def cosine_lr(lr: float, step: int, steps: int, final_fraction: float = 0.1) -> float:
-    """Cosine decay from ``lr`` to ``final_fraction * lr`` over the run (a function of the step, so resumable)."""
+def cosine_lr(lr: float, step: int, steps: int, final_fraction: float = 0.1, warmup: int = 0) -> float:
+    """Cosine decay from ``lr`` to ``final_fraction * lr`` over the run (a function of the step, so resumable).
+
+    ``warmup`` > 0 scales it by ``step / warmup`` over the first ``warmup`` steps (steps count from 1).
+    """
     c = 0.5 * (1 + np.cos(np.pi * min(step, steps) / steps))
-    return lr * (final_fraction + (1 - final_fraction) * c)
+    ramp = min(1.0, step / warmup) if warmup > 0 else 1.0
+    return ramp * lr * (final_fraction + (1 - final_fraction) * c)
 
 
 def seed_everything(seed: int) -> None:

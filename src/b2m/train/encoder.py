@@ -90,7 +90,7 @@ def run(cfg: TrainEncoderConfig) -> dict[str, Any]:
     train_cfg = {**to_json_dict(cfg), "image_size": size}
     loop = Loop("encoder", model, train_cfg, batch, loss, evaluate)
     metrics = fit(loop, cfg.out, cfg.steps, cfg.lr, cfg.eval_every, cfg.resume, desc="train encoder",
-                  precision=cfg.precision)
+                  precision=cfg.precision, warmup_steps=cfg.warmup_steps)
     from b2m.train.diagnostics import diagnose_encoder
 
     diag = diagnose_encoder(cfg.out, [cfg.data, *cfg.diagnose_data], cfg.out)
