@@ -211,13 +211,44 @@ def test_encoder_diagnostics_separate_the_start_offset(runs, tiny_demos):
     assert after["latent_error_cm_median"] != pytest.approx(before["latent_error_cm_median"], abs=1e-2)
 
 
+def test_dead_channels_counts_the_channels_that_never_fire(runs, tiny_demos):
+    from b2m.data import open_dataset
+    from b2m.data.arrays import FlatEpisodes
+    from b2m.train.diagnostics import dead_channels, measure
+    from b2m.train.encoder import load_encoder
+
+    encoder = load_encoder(runs[0])
+    with open_dataset(tiny_demos) as ds:
+        eps = FlatEpisodes.load(ds, ds.episodes)
+    last = [m for m in encoder.trunk if isinstance(m, torch.nn.Conv2d)][-1]
+    with torch.no_grad():  # the last conv layer outputs its bias alone: 3 channels below zero, the rest above
+        last.weight.zero_()
+        last.bias.copy_(torch.tensor([-1.0] * 3 + [1.0] * (last.out_channels - 3)))
+    dead = dead_channels(encoder, eps)
+    assert len(dead) == 6 and dead[4] == 3
+    m, _ = measure(encoder, eps)
+    assert m["dead_channels"] == dead and m["channels"][4] == last.out_channels
+
+
+def test_cosine_lr_warms_up_linearly():
+    from b2m.train.common import cosine_lr
+
+    assert cosine_lr(1e-3, 1, 100) == pytest.approx(cosine_lr(1e-3, 1, 100, warmup=0))
+    for step in (1, 5, 10):
+        assert cosine_lr(1e-3, step, 100, warmup=10) == pytest.approx(step / 10 * cosine_lr(1e-3, step, 100))
+    assert cosine_lr(1e-3, 50, 100, warmup=10) == cosine_lr(1e-3, 50, 100)
+    assert cosine_lr(1e-3, 100, 100) == pytest.approx(1e-4)
+
+
 def test_encoder_config_errors():
     from b2m.config import TrainEncoderConfig
 
     for kwargs, msg in (({"channels": 0}, "--channels must be >= 1"), ({"max_horizon": 0}, "--max-horizon must be >= 1"),
                         ({"anchor_weight": -1.0}, "--anchor-weight must be >= 0"),
                         ({"augment_shift": -1}, "--augment-shift must be >= 0"),
-                        ({"select_on": "last"}, "--select-on must be one of loss, equivariance")):
+                        ({"select_on": "last"}, "--select-on must be one of loss, equivariance"),
+                        ({"warmup_steps": 3000}, r"--warmup-steps must be in \[0, --steps\)"),
+                        ({"warmup_steps": -1}, r"--warmup-steps must be in \[0, --steps\)")):
         with pytest.raises(ValueError, match=msg):
             TrainEncoderConfig(**kwargs)
 
@@ -229,9 +260,10 @@ def test_encoder_keeps_the_checkpoint_its_criterion_picks(runs, tiny_explore, tm
             "--batch-size", "16", "--channels", "16"]
     if select_on != "equivariance":  # the module's encoder was trained with the default, 'equivariance'
         enc = tmp_path / "enc"
-        assert main(args + ["--steps", "30", "--select-on", select_on]) == 0
+        assert main(args + ["--steps", "30", "--select-on", select_on, "--warmup-steps", "10"]) == 0
     train_cfg = json.loads((enc / "config.json").read_text())["train"]
     assert train_cfg["select_on"] == select_on
+    assert train_cfg["warmup_steps"] == (10 if select_on == "loss" else 0)
     m, w = json.loads((enc / "metrics.json").read_text()), train_cfg["anchor_weight"]
     crit = [v["equiv"] + (w * v["anchor"] if select_on == "loss" else 0.0) for v in m["valid"]]
     for v, c in zip(m["valid"], crit):

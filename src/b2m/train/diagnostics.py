@@ -10,6 +10,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+import torch
+from torch import nn
 
 from b2m.config import DiagnoseEncoderConfig
 from b2m.data import open_dataset
@@ -17,6 +19,31 @@ from b2m.data.arrays import FlatEpisodes
 from b2m.envs import scene
 from b2m.models.checkpoint import load_model, write_json
 from b2m.train.encoder import TransitionPairs, _residuals, encode_all
+
+
+@torch.no_grad()
+def dead_channels(encoder, eps: FlatEpisodes, chunk: int = 512) -> list[int]:
+    """For each ReLU of E (the five conv layers', then the hidden FC's): how many channels never fire on ``eps``.
+
+    A channel that is zero on every image passes no gradient either, so it stays dead: the paper's trunk has no
+    normalisation layers, and whole channels die early in training (docs/results.md, "Dead channels in the encoder").
+    """
+    layers = [m for m in encoder.trunk if isinstance(m, nn.ReLU)] + [m for m in encoder.head if isinstance(m, nn.ReLU)]
+    peak: dict[int, torch.Tensor] = {}
+
+    def keep_peak(k):
+        def hook(_m, _i, out):  # out: (B, C, h, w) after a conv, (B, C) after the FC
+            p = out.detach().float().amax(dim=[d for d in range(out.ndim) if d != 1])
+            peak[k] = p if k not in peak else torch.maximum(peak[k], p)
+        return hook
+
+    hooks = [m.register_forward_hook(keep_peak(k)) for k, m in enumerate(layers)]
+    try:
+        encode_all(encoder, eps, chunk)
+    finally:
+        for h in hooks:
+            h.remove()
+    return [int((peak[k] <= 0).sum()) for k in range(len(layers))]
 
 
 def measure(encoder, eps: FlatEpisodes) -> tuple[dict[str, float], np.ndarray]:
@@ -38,6 +65,8 @@ def measure(encoder, eps: FlatEpisodes) -> tuple[dict[str, float], np.ndarray]:
         "residual_mean_cm": float(r.mean() * 100),
         "action_sum_mean_cm": float(n.mean() * 100),
         "residual_fraction": float(r.mean() / n.mean()),
+        "dead_channels": dead_channels(encoder, eps),
+        "channels": [m.out_channels for m in encoder.trunk if isinstance(m, nn.Conv2d)] + [encoder.cfg.hidden],
     }, z
 
 

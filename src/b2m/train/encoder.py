@@ -103,7 +103,9 @@ def diagnostics_line(diag: dict[str, Any]) -> str:
     for name, d in diag["datasets"].items():
         parts.append(f"{name}: latent error median {d['latent_error_cm_median']:.2f} cm, "
                      f"p90 {d['latent_error_cm_p90']:.2f} cm (first images {d['start_error_cm_median']:.2f} cm off the "
-                     f"origin), residual {100 * d['residual_fraction']:.1f}% of ||sum a||")
+                     f"origin), residual {100 * d['residual_fraction']:.1f}% of ||sum a||"
+                     + (f", {d['dead_channels'][-2]} of the last conv layer's {d['channels'][-2]} channels dead"
+                        if "dead_channels" in d else ""))
     return "; ".join(parts)
 
 
