@@ -9,7 +9,7 @@ Reads the eval JSONLs of a `b2m reproduce` folder (seed 0: ``<results>/evals``),
 rows, the default calibration, for seeds that blend_variants.sh did not run) and of
 `benchmarks/explore_carry.sh` (the ``carry*`` rows: BC+R on the encoder trained on D' with carries; the
 ``default-sS`` rows: its control, the default D' with encoder training seed S; ``default-sS-eq``: the same with
-its checkpoint picked on the valid equivariance residual). All
+its checkpoint picked on the valid equivariance residual; ``-w200``: its lr warmed up over 200 steps). All
 rows ran the same env seeds, so each episode pairs up. For each cell it splits the episodes four ways (both
 solved, only the reference row (``--against``, BC by default), only ``--row``, neither), gives the exact
 McNemar p of the split, and for each group the gate's lowest ``rho_bar`` in ``--row``'s episode: a group
@@ -44,9 +44,9 @@ ROWS = {"bc": ("BC", "bc", "bc"), "linear": ("BCpR", "linear", "q0.02"),
         "tangent": ("BCpR-tangent", "tangent", None), "persist3": ("BCpR-persist", "linear-p3", None)}
 # row -> (folder under <results>, suffix) of explore_carry.sh's files; -sS: its encoder with training seed S
 # (ENC_SEED=S); default-sS: the control, the default D' with encoder seed S (P=0); -eq: its checkpoint picked on
-# the valid equivariance residual (SELECT=equivariance)
+# the valid equivariance residual (SELECT=equivariance); -w200: its lr warmed up over 200 steps (WARMUP=200)
 CARRY_ROWS = {f"{d}{s}{r}": (f"explore-{d}{s}", suffix)
-              for d, seeds in (("carry", ("", "-s1", "-s2")), ("default", ("-s1", "-s2", "-s2-eq", "-s3-eq")))
+              for d, seeds in (("carry", ("", "-s1", "-s2")), ("default", ("-s1", "-s2", "-s2-eq", "-s3-eq", "-eq-w200", "-s1-eq-w200", "-s2-eq-w200")))
               for s in seeds for r, suffix in (("", ""), ("-tangent", "-tangent"), ("-persist3", "-p3"))}
 GROUPS = ("both", "only A", "only B", "neither")
 
