@@ -7,7 +7,8 @@ For each ReLU of E (the five conv layers', then the hidden FC's), how many chann
 episodes of ``--data`` (`b2m.train.diagnostics.dead_channels`). A dead channel passes no gradient, so it stays
 dead, and the paper's trunk has no normalisation layers to revive it. ``--init-seeds`` also counts them in
 untrained encoders built as `b2m train encoder --seed S` builds them. Each trained run's line adds its kept
-step, its valid residual (% of ||sum a||) and its held-out latent error from its own ``diagnostics.json``.
+step, its valid residual (% of ||sum a||) and its held-out latent error from its own ``diagnostics.json``. Each
+row also gives each layer's output standard deviation (`b2m.train.diagnostics.activation_stats`).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from b2m.data import open_dataset
 from b2m.data.arrays import FlatEpisodes
 from b2m.models.checkpoint import write_json
 from b2m.models.encoder import Encoder, EncoderConfig
-from b2m.train.diagnostics import dead_channels
+from b2m.train.diagnostics import activation_stats
 from b2m.train.encoder import load_encoder
 
 
@@ -50,14 +51,15 @@ def main() -> None:
     for seed in args.init_seeds:
         torch.manual_seed(seed)  # as the trainer seeds torch before it builds the model
         enc = Encoder(EncoderConfig()).eval()
-        rows.append({"name": f"untrained, seed {seed}", "dead": dead_channels(enc, eps), "of": widths(enc)})
+        rows.append({"name": f"untrained, seed {seed}", **activation_stats(enc, eps), "of": widths(enc)})
     for run in args.runs:
         enc = load_encoder(run)
-        rows.append({"name": str(run), "dead": dead_channels(enc, eps), "of": widths(enc), **run_figures(run)})
+        rows.append({"name": str(run), **activation_stats(enc, eps), "of": widths(enc), **run_figures(run)})
     for r in rows:
         extra = (f"  kept step {r['best_step']}, residual {100 * r['residual_fraction']:.1f}%, "
                  f"latent error {r['latent_error_cm_median']:.2f} cm" if "best_step" in r else "")
-        print(f"{r['name']}: dead {r['dead']} of {r['of']}{extra}")
+        std = ", ".join(f"{v:.3f}" for v in r["std"])
+        print(f"{r['name']}: dead {r['dead']} of {r['of']}, output std [{std}]{extra}")
     write_json(args.out, {"data": str(args.data), "episodes": "valid", "layers": ["conv1", "conv2", "conv3", "conv4",
                                                                                   "conv5", "fc"], "rows": rows})
 

@@ -214,7 +214,7 @@ def test_encoder_diagnostics_separate_the_start_offset(runs, tiny_demos):
 def test_dead_channels_counts_the_channels_that_never_fire(runs, tiny_demos):
     from b2m.data import open_dataset
     from b2m.data.arrays import FlatEpisodes
-    from b2m.train.diagnostics import dead_channels, measure
+    from b2m.train.diagnostics import activation_stats, dead_channels, measure
     from b2m.train.encoder import load_encoder
 
     encoder = load_encoder(runs[0])
@@ -226,6 +226,9 @@ def test_dead_channels_counts_the_channels_that_never_fire(runs, tiny_demos):
         last.bias.copy_(torch.tensor([-1.0] * 3 + [1.0] * (last.out_channels - 3)))
     dead = dead_channels(encoder, eps)
     assert len(dead) == 6 and dead[4] == 3
+    # its output is 0 in 3 of C channels and 1 in the rest, at every position of every image
+    on = (last.out_channels - 3) / last.out_channels
+    assert activation_stats(encoder, eps)["std"][4] == pytest.approx((on * (1 - on)) ** 0.5, rel=1e-6)
     m, _ = measure(encoder, eps)
     assert m["dead_channels"] == dead and m["channels"][4] == last.out_channels
 

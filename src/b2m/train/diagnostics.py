@@ -22,28 +22,43 @@ from b2m.train.encoder import TransitionPairs, _residuals, encode_all
 
 
 @torch.no_grad()
-def dead_channels(encoder, eps: FlatEpisodes, chunk: int = 512) -> list[int]:
-    """For each ReLU of E (the five conv layers', then the hidden FC's): how many channels never fire on ``eps``.
+def activation_stats(encoder, eps: FlatEpisodes, chunk: int = 512) -> dict[str, list]:
+    """For each ReLU of E (the five conv layers', then the hidden FC's), on ``eps``: ``dead``, how many channels
+    never fire, and ``std``, the standard deviation of its output over every image, position and channel.
 
     A channel that is zero on every image passes no gradient either, so it stays dead: the paper's trunk has no
     normalisation layers, and whole channels die early in training (docs/results.md, "Dead channels in the encoder").
+    ``std`` shows how the signal shrinks with depth at torch's default initialisation.
     """
     layers = [m for m in encoder.trunk if isinstance(m, nn.ReLU)] + [m for m in encoder.head if isinstance(m, nn.ReLU)]
     peak: dict[int, torch.Tensor] = {}
+    moments = {k: torch.zeros(3, dtype=torch.float64) for k in range(len(layers))}  # count, sum, sum of squares
 
-    def keep_peak(k):
+    def keep(k):
         def hook(_m, _i, out):  # out: (B, C, h, w) after a conv, (B, C) after the FC
-            p = out.detach().float().amax(dim=[d for d in range(out.ndim) if d != 1])
+            out = out.detach().double()
+            p = out.amax(dim=[d for d in range(out.ndim) if d != 1]).float()
             peak[k] = p if k not in peak else torch.maximum(peak[k], p)
+            moments[k] += torch.stack([torch.tensor(float(out.numel()), dtype=torch.float64), out.sum(),
+                                       out.square().sum()])
         return hook
 
-    hooks = [m.register_forward_hook(keep_peak(k)) for k, m in enumerate(layers)]
+    hooks = [m.register_forward_hook(keep(k)) for k, m in enumerate(layers)]
     try:
         encode_all(encoder, eps, chunk)
     finally:
         for h in hooks:
             h.remove()
-    return [int((peak[k] <= 0).sum()) for k in range(len(layers))]
+    std = []
+    for k in range(len(layers)):
+        n, s1, s2 = moments[k].tolist()
+        std.append(float(max(s2 / n - (s1 / n) ** 2, 0.0) ** 0.5))
+    return {"dead": [int((peak[k] <= 0).sum()) for k in range(len(layers))], "std": std}
+
+
+def dead_channels(encoder, eps: FlatEpisodes, chunk: int = 512) -> list[int]:
+    """For each ReLU of E: how many channels never fire on ``eps`` (see :func:`activation_stats`)."""
+    return activation_stats(encoder, eps, chunk)["dead"]
 
 
 def measure(encoder, eps: FlatEpisodes) -> tuple[dict[str, float], np.ndarray]:
