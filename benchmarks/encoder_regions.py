@@ -76,7 +76,7 @@ def main() -> None:
         lines.append(f"| {name} | " + " | ".join(
             f"{row[k]['median_cm']:.2f} / {row[k]['p90_cm']:.2f} ({100 * row[k]['over_5cm']:.0f}%)" for k in names) + " |")
     out["explore_object_lifted"] = {}
-    for name in a.explore:  # the share of D' that shows the object off the table (in the gripper)
+    for name in dict.fromkeys(a.explore):  # the share of D' that shows the object off the table (in the gripper)
         d = open_dataset(a.results / "data" / f"{name}.hdf5")
         z = np.concatenate([d.episode(n).object_pos[:, 2] for n in d.episodes])
         out["explore_object_lifted"][name] = {"frames": int(len(z)), "lifted_share": float((z > LIFTED).mean())}

@@ -183,8 +183,9 @@ class TrainEncoderConfig:
     """Adam learning rate (the paper: 1e-3), cosine-decayed to a tenth."""
     warmup_steps: int = 0
     """b2m's (0: none, the paper's): ramp the lr up linearly over this many first steps. The trunk has no
-    normalisation layers, and at the full lr from step 1 whole channels stop firing on every image early in training
-    (7 of the fifth layer's 8 on encoder seed 1 by step 500); see docs/results.md, "Dead channels in the encoder"."""
+    normalisation layers, and at the full lr from step 1 whole channels stop firing on every image (7 of the fifth
+    layer's 8 in encoder seed 1's kept checkpoint, 2 with 200 steps of warmup, which still rescued less in closed
+    loop); see docs/results.md, "Dead channels in the encoder"."""
     max_horizon: int = 3
     """T is drawn uniformly from {1, ..., max_horizon} (the paper: 3)."""
     anchor_weight: float = 1.0
