@@ -27,10 +27,6 @@ from b2m.train.diagnostics import activation_stats
 from b2m.train.encoder import load_encoder
 
 
-def widths(enc: Encoder) -> list[int]:
-    return [m.out_channels for m in enc.trunk if isinstance(m, torch.nn.Conv2d)] + [enc.cfg.hidden]
-
-
 def run_figures(run: Path) -> dict:
     metrics = json.loads((run / "metrics.json").read_text())
     diag = json.loads((run / "diagnostics.json").read_text())["datasets"]["explore (valid episodes)"]
@@ -51,15 +47,15 @@ def main() -> None:
     for seed in args.init_seeds:
         torch.manual_seed(seed)  # as the trainer seeds torch before it builds the model
         enc = Encoder(EncoderConfig()).eval()
-        rows.append({"name": f"untrained, seed {seed}", **activation_stats(enc, eps), "of": widths(enc)})
+        rows.append({"name": f"untrained, seed {seed}", **activation_stats(enc, eps)})
     for run in args.runs:
         enc = load_encoder(run)
-        rows.append({"name": str(run), **activation_stats(enc, eps), "of": widths(enc), **run_figures(run)})
+        rows.append({"name": str(run), **activation_stats(enc, eps), **run_figures(run)})
     for r in rows:
         extra = (f"  kept step {r['best_step']}, residual {100 * r['residual_fraction']:.1f}%, "
                  f"latent error {r['latent_error_cm_median']:.2f} cm" if "best_step" in r else "")
         std = ", ".join(f"{v:.3f}" for v in r["std"])
-        print(f"{r['name']}: dead {r['dead']} of {r['of']}, output std [{std}]{extra}")
+        print(f"{r['name']}: dead {r['dead']} of {r['channels']}, output std [{std}]{extra}")
     write_json(args.out, {"data": str(args.data), "episodes": "valid", "layers": ["conv1", "conv2", "conv3", "conv4",
                                                                                   "conv5", "fc"], "rows": rows})
 

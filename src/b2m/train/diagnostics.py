@@ -21,15 +21,14 @@ from b2m.models.checkpoint import load_model, write_json
 from b2m.train.encoder import TransitionPairs, _residuals, encode_all
 
 
-@torch.no_grad()
-def activation_stats(encoder, eps: FlatEpisodes, chunk: int = 512) -> dict[str, list]:
-    """For each ReLU of E (the five conv layers', then the hidden FC's), on ``eps``: ``dead``, how many channels
-    never fire, and ``std``, the standard deviation of its output over every image, position and channel.
+def relu_widths(encoder) -> list[int]:
+    """The channel count behind each ReLU of E: the five conv layers', then the hidden FC's."""
+    return [m.out_channels for m in encoder.trunk if isinstance(m, nn.Conv2d)] + [encoder.cfg.hidden]
 
-    A channel that is zero on every image passes no gradient either, so it stays dead: the paper's trunk has no
-    normalisation layers, and whole channels die early in training (docs/results.md, "Dead channels in the encoder").
-    ``std`` shows how the signal shrinks with depth at torch's default initialisation.
-    """
+
+@torch.no_grad()
+def _encode_with_stats(encoder, eps: FlatEpisodes, chunk: int = 512) -> tuple[torch.Tensor, dict[str, list]]:
+    """E of every image of ``eps`` and, from the same forward pass, :func:`activation_stats`."""
     layers = [m for m in encoder.trunk if isinstance(m, nn.ReLU)] + [m for m in encoder.head if isinstance(m, nn.ReLU)]
     peak: dict[int, torch.Tensor] = {}
     moments = {k: torch.zeros(3, dtype=torch.float64) for k in range(len(layers))}  # count, sum, sum of squares
@@ -45,7 +44,7 @@ def activation_stats(encoder, eps: FlatEpisodes, chunk: int = 512) -> dict[str, 
 
     hooks = [m.register_forward_hook(keep(k)) for k, m in enumerate(layers)]
     try:
-        encode_all(encoder, eps, chunk)
+        z = encode_all(encoder, eps, chunk)
     finally:
         for h in hooks:
             h.remove()
@@ -53,7 +52,20 @@ def activation_stats(encoder, eps: FlatEpisodes, chunk: int = 512) -> dict[str, 
     for k in range(len(layers)):
         n, s1, s2 = moments[k].tolist()
         std.append(float(max(s2 / n - (s1 / n) ** 2, 0.0) ** 0.5))
-    return {"dead": [int((peak[k] <= 0).sum()) for k in range(len(layers))], "std": std}
+    return z, {"dead": [int((peak[k] <= 0).sum()) for k in range(len(layers))], "std": std,
+               "channels": relu_widths(encoder)}
+
+
+def activation_stats(encoder, eps: FlatEpisodes, chunk: int = 512) -> dict[str, list]:
+    """For each ReLU of E (the five conv layers', then the hidden FC's), on ``eps``: ``dead``, how many channels
+    never fire, ``std``, the standard deviation of its output over every image, position and channel, and
+    ``channels``, how many it has.
+
+    A channel that is zero on every image passes no gradient either, so it stays dead: the paper's trunk has no
+    normalisation layers, and whole channels die early in training (docs/results.md, "Dead channels in the encoder").
+    ``std`` shows how the signal shrinks with depth at torch's default initialisation.
+    """
+    return _encode_with_stats(encoder, eps, chunk)[1]
 
 
 def dead_channels(encoder, eps: FlatEpisodes, chunk: int = 512) -> list[int]:
@@ -62,7 +74,8 @@ def dead_channels(encoder, eps: FlatEpisodes, chunk: int = 512) -> list[int]:
 
 
 def measure(encoder, eps: FlatEpisodes) -> tuple[dict[str, float], np.ndarray]:
-    z = encode_all(encoder, eps).numpy()
+    z, stats = _encode_with_stats(encoder, eps)  # one pass gives the latents and the dead channels
+    z = z.numpy()
     rel = eps.ee_pos - eps.ee_pos[eps.first_index]  # ee_pos(s) - ee_pos(o_0)
     err = np.linalg.norm(z - rel, axis=1) * 100
     # Where each episode's first image lands (the anchor's miss), and the error once that offset is removed:
@@ -80,8 +93,8 @@ def measure(encoder, eps: FlatEpisodes) -> tuple[dict[str, float], np.ndarray]:
         "residual_mean_cm": float(r.mean() * 100),
         "action_sum_mean_cm": float(n.mean() * 100),
         "residual_fraction": float(r.mean() / n.mean()),
-        "dead_channels": dead_channels(encoder, eps),
-        "channels": [m.out_channels for m in encoder.trunk if isinstance(m, nn.Conv2d)] + [encoder.cfg.hidden],
+        "dead_channels": stats["dead"],
+        "channels": stats["channels"],
     }, z
 
 
