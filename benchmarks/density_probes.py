@@ -6,7 +6,8 @@
         --evals evals/<the tables' perturbed BC+R cell>.json seeds/eval-bcr-density-s1-perturbed.json ...
 
 For each density run (paths under ``--results``, all on ``<results>/runs/encoder``) it measures,
-without any rollout of the policy: the valid NLL of its training, the OOD AUROC of log rho and
+without any rollout of the policy: the valid NLL of its training, how many nats its own o_0 adds to log rho of
+the held-out demonstration latents over another episode's o_0 (``o0_gain``), the OOD AUROC of log rho and
 recovery alone (the method benchmark's probes: ``--probes`` displaced held-out demonstration
 states, seed 0; the AUROC also over the displaced states at least 5 cm from their episode's
 whole path), and the same two restricted to open-gripper states, the ones a perturbation
@@ -22,9 +23,12 @@ import json
 from pathlib import Path
 
 from b2m.data import open_dataset
+from b2m.data.arrays import FlatEpisodes
 from b2m.evaluate.offmanifold import has_open_states, ood_auroc, recovery_alone
 from b2m.models.checkpoint import write_json
 from b2m.recovery import load_recovery
+from b2m.train.density import o0_gain
+from b2m.train.encoder import encode_all
 
 
 def _cm_range(lo: float, hi: float | None) -> str:
@@ -46,12 +50,16 @@ def main() -> None:
     rows = []
     with open_dataset(a.results / "data" / f"{a.task}.hdf5") as ds:
         has_open = has_open_states(ds)
+        train, valid = FlatEpisodes.load(ds, ds.train), FlatEpisodes.load(ds, ds.valid)
         for k, d in enumerate(a.densities):
             rec = load_recovery(a.results / "runs" / "encoder", a.results / d)
             m = json.loads((a.results / d / "metrics.json").read_text())
             # an ensemble run (`b2m ensemble`) was not trained: its metrics.json holds its valid NLL only
             ood = ood_auroc(rec, ds, n=2 * a.probes)
+            o0 = o0_gain(rec.density, valid, encode_all(rec.encoder, valid), train)
             row = {"density": d, "valid_nll": m.get("best_valid", m.get("valid_nll")), "best_step": m.get("best_step"),
+                   # nats that its own o_0 adds to log rho over another episode's (b2m.train.density.o0_gain)
+                   "o0_gain": o0["o0_gain_nats_median"],
                    "auroc": ood["auroc"],
                    # over the displaced states >= 5 cm from their episode's whole path (see ood_auroc)
                    "auroc_off_path": ood["auroc_off_path"], "displaced_off_path": ood["displaced_off_path"],

@@ -70,8 +70,9 @@ def test_three_phase_density_trains_and_acts(runs, tiny_demos, tmp_path):
     enc, bc, _ = runs
     den = tmp_path / "den3"
     assert main(["train", "density", "--data", str(tiny_demos), "--encoder", str(enc), "--out", str(den),
-                 "--steps", "4", "--eval-every", "2", "--batch-size", "16", "--phases", "3"]) == 0
-    assert json.loads((den / "config.json").read_text())["model"]["phases"] == 3
+                 "--steps", "4", "--eval-every", "2", "--batch-size", "16", "--phases", "3", "--warmup-steps", "2"]) == 0
+    cfg = json.loads((den / "config.json").read_text())
+    assert cfg["model"]["phases"] == 3 and cfg["train"]["warmup_steps"] == 2
     policy = b2m.load_policy(bc, encoder=enc, density=den)
     assert policy.density.cfg.phases == 3
     env = make_env("pick-and-drop")
@@ -231,6 +232,38 @@ def test_dead_channels_counts_the_channels_that_never_fire(runs, tiny_demos):
     assert activation_stats(encoder, eps)["std"][4] == pytest.approx((on * (1 - on)) ** 0.5, rel=1e-6)
     m, _ = measure(encoder, eps)
     assert m["dead_channels"] == dead and m["channels"][4] == last.out_channels
+
+
+def test_o0_gain_is_zero_for_a_density_blind_to_o0(runs, tiny_demos):
+    from b2m.data import open_dataset
+    from b2m.data.arrays import FlatEpisodes
+    from b2m.models.checkpoint import load_model
+    from b2m.train.density import log_rho, o0_gain
+    from b2m.train.encoder import encode_all, load_encoder
+
+    encoder, (net, _) = load_encoder(runs[0]), load_model(runs[2], "density")
+    with open_dataset(tiny_demos) as ds:
+        train, valid = FlatEpisodes.load(ds, ds.train), FlatEpisodes.load(ds, ds.valid)
+    z = encode_all(encoder, valid)
+    m = json.loads((runs[2] / "metrics.json").read_text())["o0"]  # written by training, on the kept model
+    assert m == o0_gain(net, valid, z, train) and 1 <= m["o0_images"] <= 8
+    own = log_rho(net, valid, z)
+    fc1 = net.fc1
+    with torch.no_grad():  # the trunk's features no longer reach the mixture: every o_0 gives the same density
+        fc1.weight.zero_()
+    blind = o0_gain(net, valid, z, train)
+    assert blind["o0_gain_nats_median"] == 0.0 and blind["swapped_lower"] == 0.0
+    assert not np.allclose(own, log_rho(net, valid, z))  # the zeroing changed the density: the 0 is not a no-op
+
+
+def test_density_config_errors():
+    from b2m.config import TrainDensityConfig
+
+    for kwargs, msg in (({"warmup_steps": 4000}, r"--warmup-steps must be in \[0, --steps\)"),
+                        ({"warmup_steps": -1}, r"--warmup-steps must be in \[0, --steps\)"),
+                        ({"steps_per_episode": 0}, r"--steps-per-episode must be in \[1, --batch-size\]")):
+        with pytest.raises(ValueError, match=msg):
+            TrainDensityConfig(**kwargs)
 
 
 def test_cosine_lr_warms_up_linearly():

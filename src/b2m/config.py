@@ -151,7 +151,7 @@ TASK_NAMES = tuple(TASKS)
 PRECISIONS = ("auto", "bf16", "fp32")
 
 
-def _check_train(steps: int, batch_size: int, lr: float, eval_every: int, precision: str) -> None:
+def _check_train(steps: int, batch_size: int, lr: float, eval_every: int, precision: str, warmup_steps: int = 0) -> None:
     if precision not in PRECISIONS:
         raise ValueError(f"--precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
     if steps < 1:
@@ -162,6 +162,8 @@ def _check_train(steps: int, batch_size: int, lr: float, eval_every: int, precis
         raise ValueError(f"--lr must be > 0, got {lr}")
     if eval_every < 1:
         raise ValueError(f"--eval-every must be >= 1, got {eval_every}")
+    if not 0 <= warmup_steps < steps:
+        raise ValueError(f"--warmup-steps must be in [0, --steps), got {warmup_steps} (--steps {steps})")
 
 
 ENCODER_SELECT_ON = ("loss", "equivariance")
@@ -221,11 +223,9 @@ class TrainEncoderConfig:
     """Demonstration datasets on which to measure the latent error after training (task-agnosticism)."""
 
     def __post_init__(self) -> None:
-        _check_train(self.steps, self.batch_size, self.lr, self.eval_every, self.precision)
+        _check_train(self.steps, self.batch_size, self.lr, self.eval_every, self.precision, self.warmup_steps)
         if self.max_horizon < 1:
             raise ValueError(f"--max-horizon must be >= 1, got {self.max_horizon}")
-        if not 0 <= self.warmup_steps < self.steps:
-            raise ValueError(f"--warmup-steps must be in [0, --steps), got {self.warmup_steps} (--steps {self.steps})")
         if self.anchor_weight < 0:
             raise ValueError(f"--anchor-weight must be >= 0, got {self.anchor_weight}")
         if self.channels < 1:
@@ -341,6 +341,9 @@ class TrainDensityConfig:
     """A batch holds batch_size / steps_per_episode episodes, this many steps each: the trunk runs once per o_0."""
     lr: float = 1e-3
     """Adam learning rate, cosine-decayed (the authors: 1e-4; see the README)."""
+    warmup_steps: int = 0
+    """b2m's (0: none, the default): ramp the lr up linearly over this many first steps, as `b2m train encoder
+    --warmup-steps` does (see docs/results.md, "A warmup of the density's lr")."""
     n_components: int = 10
     """Mixture components (the paper: 10)."""
     recon_weight: float = 1.0
@@ -374,7 +377,7 @@ class TrainDensityConfig:
     """Replace an existing run in `out`."""
 
     def __post_init__(self) -> None:
-        _check_train(self.steps, self.batch_size, self.lr, self.eval_every, self.precision)
+        _check_train(self.steps, self.batch_size, self.lr, self.eval_every, self.precision, self.warmup_steps)
         if not 1 <= self.steps_per_episode <= self.batch_size:
             raise ValueError(f"--steps-per-episode must be in [1, --batch-size], got {self.steps_per_episode}")
         if self.n_components < 1:

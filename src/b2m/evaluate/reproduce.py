@@ -109,6 +109,7 @@ PRESETS = {
 HASH_NEUTRAL: dict[tuple[str, str], Any] = {("TrainEncoderConfig", "augment_shift"): 0,
                                              ("TrainEncoderConfig", "select_on"): "loss",
                                              ("TrainEncoderConfig", "warmup_steps"): 0,
+                                             ("TrainDensityConfig", "warmup_steps"): 0,
                                              ("TrainPolicyConfig", "ema_decay"): 0.0,
                                              ("TrainPolicyConfig", "release_open_quantile"): 0.0,
                                              ("EvalConfig", "gate_hysteresis"): 0.0,

@@ -45,6 +45,32 @@ def log_rho(net: DensityNet, eps: FlatEpisodes, z: torch.Tensor, chunk: int = 51
     return torch.cat(out).numpy()
 
 
+@torch.no_grad()
+def o0_gain(net: DensityNet, valid: FlatEpisodes, z_valid: torch.Tensor, others: FlatEpisodes,
+            n_others: int = 8) -> dict[str, float]:
+    """How much the density reads o_0: log rho(z_t | its own o_0, g_t) - log rho(z_t | another episode's o_0, g_t).
+
+    Over every held-out step and ``n_others`` first images of ``others`` (the training episodes, spread over
+    them; the same images for every step). The median is in nats; 0 means the density ignores where the object
+    stands and models the union of every episode's path, which is what the MDN fits first and, on some
+    training seeds, never leaves (docs/results.md, "A warmup of the density's lr"). ``swapped_lower`` is the
+    fraction of (step, other image) pairs that the other image scores lower.
+    """
+    g = contexts(valid, net.cfg.phases)
+
+    def given(o0: torch.Tensor, sl: slice) -> torch.Tensor:  # log rho of the steps sl, all conditioned on o0 (1, 3, H, W)
+        mix, _ = net(o0, g[sl], repeat=sl.stop - sl.start)  # the trunk runs once
+        return net.log_prob(mix, z_valid[sl])
+
+    episodes = [slice(int(s), int(s + n)) for s, n in zip(valid.starts, valid.lengths)]
+    own = torch.cat([given(valid.to_float([sl.start]), sl) for sl in episodes])
+    pick = np.unique(np.linspace(0, len(others.starts) - 1, min(n_others, len(others.starts))).round().astype(int))
+    whole = slice(0, len(z_valid))
+    gain = torch.cat([own - given(others.to_float([int(others.starts[e])]), whole) for e in pick]).numpy()
+    return {"o0_gain_nats_median": float(np.median(gain)), "swapped_lower": float((gain > 0).mean()),
+            "o0_images": int(len(pick))}
+
+
 def calibrate(net: DensityNet, valid: FlatEpisodes, z_valid: torch.Tensor, train: FlatEpisodes, q: float) -> dict[str, Any]:
     lr = log_rho(net, valid, z_valid)
     step = np.linalg.norm(train.actions[:, :3].numpy(), axis=1)
@@ -109,11 +135,15 @@ def run(cfg: TrainDensityConfig) -> dict[str, Any]:
                 extra_config=lambda: {"encoder_run": str(Path(cfg.encoder).resolve()), "encoder_digest": digest,
                                       "calibration": calib})
     metrics = fit(loop, cfg.out, cfg.steps, cfg.lr, cfg.eval_every, cfg.resume, desc="train density",
-                  precision=cfg.precision)
+                  precision=cfg.precision, warmup_steps=cfg.warmup_steps)
     best, _ = load_model(cfg.out, "density")
     calib.update(calibrate(best, valid, z_valid, train, cfg.calibration_quantile))
     write_calibration(cfg.out, "density", calib)
-    print(f"density: best valid NLL {metrics['best_valid']:.3f} at step {metrics['best_step']}; {describe(calib)}")
+    # the kept model's reading of o_0, beside its loss curves (a diagnostic: nothing downstream reads it)
+    metrics["o0"] = o0_gain(best, valid, z_valid, train)
+    write_json(Path(cfg.out) / "metrics.json", metrics)
+    print(f"density: best valid NLL {metrics['best_valid']:.3f} at step {metrics['best_step']}; {describe(calib)}; "
+          f"reads o_0: {metrics['o0']['o0_gain_nats_median']:+.2f} nats over another episode's first image")
     return {**metrics, "calibration": calib}
 
 
