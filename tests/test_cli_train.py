@@ -234,11 +234,11 @@ def test_dead_channels_counts_the_channels_that_never_fire(runs, tiny_demos):
     assert m["dead_channels"] == dead and m["channels"][4] == last.out_channels
 
 
-def test_o0_gain_is_zero_for_a_density_blind_to_o0(runs, tiny_demos):
+def test_o0_gain_is_zero_for_a_density_blind_to_o0(runs, tiny_demos, tmp_path):
     from b2m.data import open_dataset
     from b2m.data.arrays import FlatEpisodes
     from b2m.models.checkpoint import load_model
-    from b2m.train.density import log_rho, o0_gain
+    from b2m.train.density import log_rho, o0_gain, run_o0_gain
     from b2m.train.encoder import encode_all, load_encoder
 
     encoder, (net, _) = load_encoder(runs[0]), load_model(runs[2], "density")
@@ -247,6 +247,12 @@ def test_o0_gain_is_zero_for_a_density_blind_to_o0(runs, tiny_demos):
     z = encode_all(encoder, valid)
     m = json.loads((runs[2] / "metrics.json").read_text())["o0"]  # written by training, on the kept model
     assert m == o0_gain(net, valid, z, train) and 1 <= m["o0_images"] <= 8
+    # a run trained before training wrote it is measured on its data instead
+    old = shutil.copytree(runs[2], tmp_path / "old")
+    metrics = json.loads((old / "metrics.json").read_text())
+    del metrics["o0"]
+    (old / "metrics.json").write_text(json.dumps(metrics))
+    assert run_o0_gain(old, runs[0], tiny_demos) == m
     own = log_rho(net, valid, z)
     fc1 = net.fc1
     with torch.no_grad():  # the trunk's features no longer reach the mixture: every o_0 gives the same density
@@ -537,6 +543,9 @@ def test_density_ensemble_command(runs, tiny_demos, tiny_push, tmp_path, capsys)
     cfg = json.loads((ens / "config.json").read_text())
     assert cfg["kind"] == "density" and cfg["arch"] == "density-ensemble" and cfg["model"]["members"] == 2
     assert np.isfinite(cfg["calibration"]["eps_log"]) and (ens / "metrics.json").stat().st_size > 0
+    m = json.loads((ens / "metrics.json").read_text())  # the members' reading of o_0, as their training measured it
+    assert m["member_o0_gain_nats_median"] == [json.loads((r / "metrics.json").read_text())["o0"]["o0_gain_nats_median"]
+                                              for r in (den, other)] and np.isfinite(m["o0"]["o0_gain_nats_median"])
     # Recalibrated at `b2m ensemble`'s own quantile (the default for an ensemble run), it comes out as written.
     written = (ens / "config.json").read_text()
     assert main(["calibrate", "density", str(ens), "--encoder", str(enc), "--data", str(tiny_demos)]) == 0

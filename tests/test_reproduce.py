@@ -19,6 +19,10 @@ def test_reproduce_smoke_end_to_end(tmp_path):
                 assert lo <= rate <= hi
     res = json.loads((out / "results.json").read_text())
     assert len(res["cells"]) == 23 and res["encoder"]["datasets"]
+    # how much each density reads o_0, as its training measured it
+    assert res["density_o0_gain_nats"] == {t: json.loads((out / "runs" / f"density-{t}" / "metrics.json").read_text())
+                                           ["o0"]["o0_gain_nats_median"] for t in ("pick-and-drop", "push")}
+    assert "reads o_0" in md
     for row in ("BC+R tangent", "BC+R persist"):
         assert len([c for c in res["cells"] if c["method"] == row]) == 5 and row in md
     assert "paper's method" in md and "`b2m eval --gate-persist 3`" in md

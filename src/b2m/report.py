@@ -38,7 +38,8 @@ def _paper(paper, task, row, method, metric) -> str:
 
 
 def write_report(out: Path, cfg, results: dict, paper: dict, diag: dict, density_nll: dict, calib: dict,
-                 figs: dict[str, str], wall: float, stage_wall: dict[str, float], method_note: str = "") -> None:
+                 figs: dict[str, str], wall: float, stage_wall: dict[str, float], method_note: str = "",
+                 o0_gain: dict[str, float] | None = None) -> None:
     methods = list(dict.fromkeys(m for (_, _, m) in results))  # as evaluated: BC, BC+R, BC+R <blend>..., expert
     lines = [f"# b2m reproduction (preset `{cfg.preset}`, seed {cfg.seed})", "",
              *([method_note, ""] if method_note else []),
@@ -70,9 +71,13 @@ def write_report(out: Path, cfg, results: dict, paper: dict, diag: dict, density
     for name, d in diag["datasets"].items():
         lines.append(f"| {name} | {d['latent_error_cm_median']:.2f} | {d['latent_error_cm_p90']:.2f} | "
                      f"{100 * d['residual_fraction']:.1f} |")
-    lines += ["", "| task | valid NLL | eps (calibrated) | eta (m/step) |", "|---|---|---|---|"]
+    o0_gain = o0_gain or {}
+    # a density near 0 nats ignores o_0 (where the object stands) and models every episode's path at once
+    lines += ["", "| task | valid NLL | eps (calibrated) | eta (m/step) | reads o_0 (nats over another episode's o_0) |",
+              "|---|---|---|---|---|"]
     for t, nll in density_nll.items():
-        lines.append(f"| {t} | {nll:.3f} | {calib[t]['eps_log']:.3f} | {calib[t]['eta']:.4f} |")
+        gain = f"{o0_gain[t]:+.2f}" if t in o0_gain else "-"
+        lines.append(f"| {t} | {nll:.3f} | {calib[t]['eps_log']:.3f} | {calib[t]['eta']:.4f} | {gain} |")
     lines += ["", "## Figures", ""] + [f"- {k}: `{v}`" for k, v in figs.items()]
     total = sum(stage_wall.values())
     lines += ["", f"Wall time of this invocation: {wall:.0f} s; all stages as they ran (cached ones included): "
@@ -85,5 +90,5 @@ def write_report(out: Path, cfg, results: dict, paper: dict, diag: dict, density
                    "rho_bar": s.get("rho_bar"), "episodes": s["episodes"], "env_steps_per_s": s.get("env_steps_per_s")}
                   for (t, r, m), s in results.items()],
         "paper": [{"task": t, "row": r, "method": m, "rates": v} for (t, r), d in paper.items() for m, v in d.items()],
-        "encoder": diag, "density_valid_nll": density_nll, "calibration": calib, "figures": figs,
+        "encoder": diag, "density_valid_nll": density_nll, "density_o0_gain_nats": o0_gain, "calibration": calib, "figures": figs,
     })

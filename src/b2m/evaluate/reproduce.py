@@ -516,6 +516,10 @@ class Pipeline:
         metrics = {t: json.loads((self.density_run(t) / "metrics.json").read_text()) for t in tasks}
         dens = {t: m["best_valid"] if "best_valid" in m else m["valid_nll"] for t, m in metrics.items()}  # ensemble: valid_nll
         calib = {t: json.loads((self.density_run(t) / "config.json").read_text())["calibration"] for t in tasks}
+        from b2m.train.density import run_o0_gain
+
+        o0 = {t: run_o0_gain(self.density_run(t), self.out / "runs" / "encoder", self.out / "data" / f"{t}.hdf5")
+              ["o0_gain_nats_median"] for t in tasks}
         notes = [self.p.caveat] if self.p.caveat else []
         if self.p.density_seeds > 1 or self.p.blend != "linear":
             seeds = (f"the best {self.p.density_keep} of {self.p.density_seeds} density seeds by valid NLL"
@@ -534,7 +538,7 @@ class Pipeline:
                          f"`b2m collect demos --inject-noise {self.p.bc_inject_noise:g}`, `{self.bc_data('pick-and-drop')[1].name}`);"
                          " the density and the demonstrator row use the clean demonstrations, as in preset `paper`.")
         note = " ".join(notes)
-        write_report(self.out, self.cfg, results, PAPER, diag, dens, calib, figs, wall, self.stage_wall, note)
+        write_report(self.out, self.cfg, results, PAPER, diag, dens, calib, figs, wall, self.stage_wall, note, o0)
 
 
 def run(cfg: C.ReproduceConfig) -> None:

@@ -7,6 +7,7 @@ the run's config.json under ``calibration``.
 
 from __future__ import annotations
 
+import json
 import sys
 from dataclasses import asdict
 from pathlib import Path
@@ -147,6 +148,19 @@ def run(cfg: TrainDensityConfig) -> dict[str, Any]:
     return {**metrics, "calibration": calib}
 
 
+def run_o0_gain(run: Path, encoder_run: Path, data: Path) -> dict[str, float]:
+    """:func:`o0_gain` of a density run folder: from its metrics.json, or measured on ``data``'s held-out episodes
+    for a run trained before training wrote it."""
+    metrics = json.loads((Path(run) / "metrics.json").read_text())
+    if "o0" in metrics:
+        return metrics["o0"]
+    net, _ = load_model(run, "density")
+    encoder, _ = load_model(encoder_run, "encoder")
+    with open_dataset(data) as ds:
+        train, valid = FlatEpisodes.load(ds, ds.train), FlatEpisodes.load(ds, ds.valid)
+    return o0_gain(net, valid, encode_all(encoder, valid), train)
+
+
 def describe(calib: dict[str, Any]) -> str:
     return f"eps = {calib['eps_log']:.3f} (q = {calib['quantile']}), eta = {calib['eta'] * 100:.2f} cm/step"
 
@@ -226,14 +240,18 @@ def run_ensemble(cfg: EnsembleDensityConfig) -> dict[str, Any]:
         slot.load_state_dict(net.state_dict())
     calib = calibrate(ens, valid, z_valid, train, cfg.calibration_quantile)
     nll = -float(log_rho(ens, valid, z_valid).mean())
+    o0 = o0_gain(ens, valid, z_valid, train)
+    member_o0 = [o0_gain(m, valid, z_valid, train)["o0_gain_nats_median"] for m in members]
     train_cfg = {**to_json_dict(cfg), "image_size": ens.cfg.image_size, "task": task}
     save_model(cfg.out, "density", ens, train_cfg,
                extra={"arch": "density-ensemble", "encoder_run": str(Path(cfg.encoder).resolve()),
                       "encoder_digest": digest, "calibration": calib})
     write_json(Path(cfg.out) / "metrics.json", {"valid_nll": nll, "member_valid_nll": member_nll,
-                                                "members": [str(r) for r in runs]})
+                                                "members": [str(r) for r in runs], "o0": o0,
+                                                "member_o0_gain_nats_median": member_o0})
     print(f"density ensemble of {len(members)}: valid NLL {nll:.3f} (members {', '.join(f'{v:.3f}' for v in member_nll)}); "
-          f"{describe(calib)}")
+          f"{describe(calib)}; reads o_0: {o0['o0_gain_nats_median']:+.2f} nats (members "
+          f"{', '.join(f'{v:+.2f}' for v in member_o0)})")
     for line in weak_members(runs, member_nll):
         print(line, file=sys.stderr)
     return {"valid_nll": nll, "member_valid_nll": member_nll, "calibration": calib}
