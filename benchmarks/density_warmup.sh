@@ -9,7 +9,8 @@
 # 100 episodes each; JSONs in <results>/density-warmup/). The seed-0 rows without warmup are those of
 # `bash benchmarks/blend_variants.sh results 3 4` (<results>/blend/), which this script reads rather than reruns.
 # Then `benchmarks/density_probes.py` (valid NLL, how much each density reads o_0, OOD AUROC, recovery alone) on
-# every density, into benchmarks/results/density-warmup-<task>.json. Stages whose output exists are reused.
+# every density, into benchmarks/results/density-warmup-<task>.json (PROBES=0 skips them, e.g. for the tangent cells:
+# PROBES=0 BLEND=tangent bash benchmarks/density_warmup.sh results 200 3 4). Stages whose output exists are reused.
 set -euo pipefail
 R=${1:-results}; W=${2:-200}; shift 2 || shift $#
 SEEDS=${*:-3 4}
@@ -48,6 +49,7 @@ for s in $SEEDS; do
     done
   done
 done
+[ "${PROBES:-1}" = 0 ] && exit 0
 for task in pick-and-drop push; do
   runs=(); for d in $DSEEDS; do for w in 0 $W; do runs+=(runs/$(name $task $d $w)); done; done
   .venv/bin/python benchmarks/density_probes.py --results $R --task $task --densities "${runs[@]}" \

@@ -9,7 +9,8 @@ Reads the eval JSONLs of a `b2m reproduce` folder (seed 0: ``<results>/evals``),
 rows, the default calibration, for seeds that blend_variants.sh did not run) and of
 `benchmarks/explore_carry.sh` (the ``carry*`` rows: BC+R on the encoder trained on D' with carries; the
 ``default-sS`` rows: its control, the default D' with encoder training seed S; ``default-sS-eq``: the same with
-its checkpoint picked on the valid equivariance residual; ``-w200``: its lr warmed up over 200 steps). All
+its checkpoint picked on the valid equivariance residual; ``-w200``: its lr warmed up over 200 steps) and of
+`benchmarks/density_warmup.sh` (``density-dD-wW[-tangent]``: the density trained with seed D and W warmup steps). All
 rows ran the same env seeds, so each episode pairs up. For each cell it splits the episodes four ways (both
 solved, only the reference row (``--against``, BC by default), only ``--row``, neither), gives the exact
 McNemar p of the split, and for each group the gate's lowest ``rho_bar`` in ``--row``'s episode: a group
@@ -48,6 +49,9 @@ ROWS = {"bc": ("BC", "bc", "bc"), "linear": ("BCpR", "linear", "q0.02"),
 CARRY_ROWS = {f"{d}{s}{r}": (f"explore-{d}{s}", suffix)
               for d, seeds in (("carry", ("", "-s1", "-s2")), ("default", ("-s1", "-s2", "-s2-eq", "-s3-eq", "-eq-w200", "-s1-eq-w200", "-s2-eq-w200")))
               for s in seeds for r, suffix in (("", ""), ("-tangent", "-tangent"), ("-persist3", "-p3"))}
+# density-dD-wW: benchmarks/density_warmup.sh's densities (training seed D, W warmup steps) on the reproduction's encoder
+CARRY_ROWS |= {f"density-d{d}-w{w}{r}": ("density-warmup", f"-d{d}-w{w}{r}")
+               for d in (0, 1, 2) for w in (0, 200) for r in ("", "-tangent")}
 GROUPS = ("both", "only A", "only B", "neither")
 
 
