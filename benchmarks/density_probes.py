@@ -5,7 +5,8 @@
                     runs/density-pick-and-drop-short runs/density-pick-and-drop-phases3 \
         --evals evals/<the tables' perturbed BC+R cell>.json seeds/eval-bcr-density-s1-perturbed.json ...
 
-For each density run (paths under ``--results``, all on ``<results>/runs/encoder``) it measures,
+For each density run (paths under ``--results``, on ``<results>/runs/encoder`` unless ``--encoders`` names
+each one's encoder run) it measures,
 without any rollout of the policy: the valid NLL of its training, how many nats its own o_0 adds to log rho of
 the held-out demonstration latents over another episode's o_0 (``o0_gain``), the OOD AUROC of log rho and
 recovery alone (the method benchmark's probes: ``--probes`` displaced held-out demonstration
@@ -41,23 +42,28 @@ def main() -> None:
     p.add_argument("--results", type=Path, default=Path("results"))
     p.add_argument("--task", default="pick-and-drop")
     p.add_argument("--densities", nargs="+", required=True, help="density run folders, relative to --results")
+    p.add_argument("--encoders", nargs="*", default=[],
+                   help="the encoder run of each density, relative to --results (default: runs/encoder for all)")
     p.add_argument("--evals", nargs="*", default=[], help="perturbed BC+R eval JSONs, relative to --results")
     p.add_argument("--probes", type=int, default=100)
     p.add_argument("--out", type=Path, default=None,
                    help="output JSON (default: benchmarks/results/density-probes.json, -<task> added for other tasks)")
     a = p.parse_args()
+    encoders = a.encoders or ["runs/encoder"] * len(a.densities)
+    if len(encoders) != len(a.densities):
+        raise SystemExit(f"--encoders names {len(encoders)} runs for {len(a.densities)} --densities: give one per density")
 
     rows = []
     with open_dataset(a.results / "data" / f"{a.task}.hdf5") as ds:
         has_open = has_open_states(ds)
         train, valid = FlatEpisodes.load(ds, ds.train), FlatEpisodes.load(ds, ds.valid)
         for k, d in enumerate(a.densities):
-            rec = load_recovery(a.results / "runs" / "encoder", a.results / d)
+            rec = load_recovery(a.results / encoders[k], a.results / d)
             m = json.loads((a.results / d / "metrics.json").read_text())
             # an ensemble run (`b2m ensemble`) was not trained: its metrics.json holds its valid NLL only
             ood = ood_auroc(rec, ds, n=2 * a.probes)
             o0 = o0_gain(rec.density, valid, encode_all(rec.encoder, valid), train)
-            row = {"density": d, "valid_nll": m.get("best_valid", m.get("valid_nll")), "best_step": m.get("best_step"),
+            row = {"density": d, "encoder": encoders[k], "valid_nll": m.get("best_valid", m.get("valid_nll")), "best_step": m.get("best_step"),
                    # nats that its own o_0 adds to log rho over another episode's (b2m.train.density.o0_gain)
                    "o0_gain": o0["o0_gain_nats_median"],
                    "auroc": ood["auroc"],

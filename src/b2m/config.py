@@ -343,7 +343,9 @@ class TrainDensityConfig:
     """Adam learning rate, cosine-decayed (the authors: 1e-4; see the README)."""
     warmup_steps: int = 0
     """b2m's (0: none, the default): ramp the lr up linearly over this many first steps, as `b2m train encoder
-    --warmup-steps` does (see docs/results.md, "A warmup of the density's lr")."""
+    --warmup-steps` does. With 200, over density seeds 0-2 on one encoder, the paper's method rescued fewer perturbed
+    episodes (24.2% against 32.2%) and the densities read o_0 less on two seeds of three (docs/results.md, "How much
+    the density reads o_0")."""
     n_components: int = 10
     """Mixture components (the paper: 10)."""
     recon_weight: float = 1.0

@@ -54,7 +54,7 @@ def o0_gain(net: DensityNet, valid: FlatEpisodes, z_valid: torch.Tensor, others:
     Over every held-out step and ``n_others`` first images of ``others`` (the training episodes, spread over
     them; the same images for every step). The median is in nats; 0 means the density ignores where the object
     stands and models the union of every episode's path, which is what the MDN fits first and, on some
-    training seeds, never leaves (docs/results.md, "A warmup of the density's lr"). ``swapped_lower`` is the
+    training seeds, never leaves (docs/results.md, "How much the density reads o_0"). ``swapped_lower`` is the
     fraction of (step, other image) pairs that the other image scores lower.
     """
     g = contexts(valid, net.cfg.phases)
