@@ -17,6 +17,7 @@ SEEDS=${*:-3 4}
 DSEEDS=${DSEEDS:-0 1 2}
 BLEND=${BLEND:-linear}
 TAG=$( [ $BLEND = linear ] || echo -$BLEND )
+WS=0; [ $W = 0 ] || WS="0 $W"  # the warmups trained and evaluated: none, and W unless W is 0
 export MUJOCO_GL=egl
 B=.venv/bin/b2m; RUNS=$R/runs; OUT=$R/density-warmup
 mkdir -p $OUT
@@ -26,7 +27,7 @@ name() {  # task, density seed, warmup -> the density run's folder name
   echo $n-d$2$( [ $3 = 0 ] || echo -w$3 )
 }
 for d in $DSEEDS; do
-  for w in 0 $W; do
+  for w in $WS; do
     for task in pick-and-drop push; do
       train_density $R/data/$task.hdf5 $RUNS/encoder $RUNS/$(name $task $d $w) --seed $d --warmup-steps $w
     done
@@ -40,7 +41,7 @@ cell() {  # seed, task, BC run, condition, density seed, warmup
 }
 for s in $SEEDS; do
   for d in $DSEEDS; do
-    for w in 0 $W; do
+    for w in $WS; do
       [ $d = 0 ] && [ $w = 0 ] && continue  # the reproduction's density: <results>/blend/ (blend_variants.sh)
       for c in nominal perturbed; do
         for pol in bc-pick-and-drop bc-pick-and-drop-shift1; do cell $s pick-and-drop $pol $c $d $w; done
@@ -51,7 +52,7 @@ for s in $SEEDS; do
 done
 [ "${PROBES:-1}" = 0 ] && exit 0
 for task in pick-and-drop push; do
-  runs=(); for d in $DSEEDS; do for w in 0 $W; do runs+=(runs/$(name $task $d $w)); done; done
+  runs=(); for d in $DSEEDS; do for w in $WS; do runs+=(runs/$(name $task $d $w)); done; done
   .venv/bin/python benchmarks/density_probes.py --results $R --task $task --densities "${runs[@]}" \
       --out benchmarks/results/density-warmup-$task.json
 done
