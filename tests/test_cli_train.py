@@ -9,7 +9,7 @@ import torch
 
 import b2m
 from b2m.cli import main
-from b2m.config import EnsembleDensityConfig
+from b2m.config import DiagnoseDensityConfig, EnsembleDensityConfig
 from b2m.envs import make_env
 from b2m.models.checkpoint import save_model
 from b2m.models.encoder import Encoder, EncoderConfig
@@ -70,11 +70,11 @@ def test_three_phase_density_trains_and_acts(runs, tiny_demos, tmp_path):
     enc, bc, _ = runs
     den = tmp_path / "den3"
     assert main(["train", "density", "--data", str(tiny_demos), "--encoder", str(enc), "--out", str(den),
-                 "--steps", "4", "--eval-every", "2", "--batch-size", "16", "--phases", "3", "--warmup-steps", "2"]) == 0
+                 "--steps", "4", "--eval-every", "2", "--batch-size", "16", "--phases", "3", "--warmup-steps", "2", "--hidden", "8"]) == 0
     cfg = json.loads((den / "config.json").read_text())
-    assert cfg["model"]["phases"] == 3 and cfg["train"]["warmup_steps"] == 2
+    assert cfg["model"]["phases"] == 3 and cfg["train"]["warmup_steps"] == 2 and cfg["model"]["hidden"] == 8
     policy = b2m.load_policy(bc, encoder=enc, density=den)
-    assert policy.density.cfg.phases == 3
+    assert policy.density.cfg.phases == 3 and policy.density.fc1.out_features == 8
     env = make_env("pick-and-drop")
     obs, _ = env.reset(seed=0)
     policy.reset(obs)
@@ -267,7 +267,8 @@ def test_density_config_errors():
 
     for kwargs, msg in (({"warmup_steps": 4000}, r"--warmup-steps must be in \[0, --steps\)"),
                         ({"warmup_steps": -1}, r"--warmup-steps must be in \[0, --steps\)"),
-                        ({"steps_per_episode": 0}, r"--steps-per-episode must be in \[1, --batch-size\]")):
+                        ({"steps_per_episode": 0}, r"--steps-per-episode must be in \[1, --batch-size\]"),
+                        ({"hidden": 0}, r"--hidden must be >= 1 \(the paper: 16\), got 0")):
         with pytest.raises(ValueError, match=msg):
             TrainDensityConfig(**kwargs)
 
@@ -711,3 +712,71 @@ def test_score_says_when_the_data_is_not_the_densitys_task(runs, tiny_demos, tin
                      str(tmp_path / "s"), "--plot-episodes", "0"]) == 0
         err = capsys.readouterr().err
         assert (note in err) if note else ("note:" not in err)
+
+
+def test_diagnose_density_measures_what_training_measured(runs, tiny_demos, tiny_push, tmp_path, capsys):
+    enc, bc, den = runs
+    out = tmp_path / "diag"
+    capsys.readouterr()
+    assert main(["diagnose", "density", str(den), "--probes", "2", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "reads o_0:" in printed and "OOD AUROC" in printed and "trunk dead channels" in printed
+    d = json.loads((out / "diagnostics.json").read_text())
+    metrics, cfg = json.loads((den / "metrics.json").read_text()), json.loads((den / "config.json").read_text())
+    # on the data it was trained on, the figures training wrote come back
+    assert d["o0"] == metrics["o0"]
+    assert d["valid_nll"] == pytest.approx(metrics["best_valid"], abs=1e-4)
+    assert d["eps_here"] == pytest.approx(cfg["calibration"]["eps_log"], abs=1e-4)
+    (t,) = d["trunk"]
+    assert len(t["dead"]) == len(t["channels"]) == 6 and t["channels"][-1] == cfg["model"]["hidden"]
+    assert all(0 <= k <= c for k, c in zip(t["dead"], t["channels"])) and t["fc1_std_over_o0"] >= 0
+    assert d["ood"]["pairs"] == 4 and 0 <= d["ood"]["auroc"] <= 1 and d["recovery_alone"]["starts"] == 2
+    for name in ("diagnostics.json", "log_rho.png", "density_slice.png"):
+        assert (out / name).stat().st_size > 0, name
+    # --probes 0: no env, and it says so; an ensemble reports each member's trunk
+    ens, twin = tmp_path / "ens", shutil.copytree(den, tmp_path / "twin")
+    assert main(["ensemble", "--members", str(den), str(twin), "--data", str(tiny_demos), "--encoder", str(enc),
+                 "--out", str(ens)]) == 0
+    capsys.readouterr()
+    assert main(["diagnose", "density", str(ens), "--probes", "0", "--data", str(tiny_demos)]) == 0
+    assert "env probes skipped: --probes 0" in capsys.readouterr().out
+    e = json.loads((ens / "diagnostics.json").read_text())
+    assert e["ood"] is None and len(e["trunk"]) == 2 and e["trunk"][0] == e["trunk"][1] == t
+    # refusals: another task's data, a run of another kind, a negative probe count
+    assert main(["diagnose", "density", str(den), "--data", str(tiny_push), "--out", str(tmp_path / "bad")]) == 2
+    assert "holds task 'push'" in capsys.readouterr().err and not (tmp_path / "bad").exists()
+    assert main(["diagnose", "density", str(bc), "--out", str(tmp_path / "bad")]) == 2
+    assert "'policy' run, but a 'density' run" in capsys.readouterr().err
+    with pytest.raises(ValueError, match=r"--probes must be >= 0 \(0: no env probes\), got -1"):
+        DiagnoseDensityConfig(run=den, probes=-1)
+
+
+def test_trunk_stats_count_what_never_fires(runs, tiny_demos):
+    from b2m.data import open_dataset
+    from b2m.data.arrays import FlatEpisodes
+    from b2m.evaluate.density_diagnostics import trunk_stats
+    from b2m.models.checkpoint import load_model
+
+    net, _ = load_model(runs[2], "density")
+    with open_dataset(tiny_demos) as ds:
+        eps = FlatEpisodes.load(ds, ds.episodes)
+    o0 = eps.to_float(torch.as_tensor(eps.starts))
+    before = trunk_stats(net, o0)
+    assert before["first_images"] == len(eps.starts) and before["fc1_std_over_o0"] > 0
+    with torch.no_grad():  # the first FC outputs its bias alone: 3 units below zero, whatever the image
+        net.fc1.weight.zero_()
+        net.fc1.bias.copy_(torch.tensor([-1.0] * 3 + [1.0] * (net.cfg.hidden - 3)))
+    after = trunk_stats(net, o0)
+    assert after["dead"][-1] == 3 and after["fc1_std_over_o0"] == 0.0  # it no longer sees o_0
+    assert after["dead"][:-1] == before["dead"][:-1]  # the convs before it are untouched
+    on = (net.cfg.hidden - 3) / net.cfg.hidden
+    assert after["std"][-1] == pytest.approx((on * (1 - on)) ** 0.5, rel=1e-6)
+
+
+def test_a_command_group_lists_its_commands(capsys):
+    assert main(["diagnose", "--help"]) == 0
+    printed = capsys.readouterr().out
+    assert "diagnose encoder" in printed and "diagnose density" in printed and "train policy" not in printed
+    assert main(["diagnose", "densty"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown command 'diagnose densty'" in err and "diagnose density" in err

@@ -77,6 +77,7 @@ def _register_optional() -> None:
         ("calibrate", "policy"): ("CalibratePolicyConfig", "b2m.train.policy", "recalibrate"),
         ("calibrate", "density"): ("CalibrateDensityConfig", "b2m.train.density", "recalibrate"),
         ("diagnose", "encoder"): ("DiagnoseEncoderConfig", "b2m.train.diagnostics", "run_diagnose"),
+        ("diagnose", "density"): ("DiagnoseDensityConfig", "b2m.evaluate.density_diagnostics", "run"),
         ("collect", "rollouts"): ("CollectRolloutsConfig", "b2m.evaluate.harvest", "run"),
         ("eval",): ("EvalConfig", "b2m.evaluate.cli", "run"),
         ("score",): ("ScoreConfig", "b2m.evaluate.score", "run"),
@@ -87,9 +88,12 @@ def _register_optional() -> None:
             COMMANDS[words] = (getattr(C, cfg_name), _lazy(module, fn))
 
 
-def _usage() -> str:
+def _usage(group: str | None = None) -> str:
+    """Every command, or those of one ``group`` (a first word such as ``train``)."""
     lines = ["usage: b2m <command> [--help]    (b2m --version: the installed version)", "", "commands:"]
     for words, (cls, _) in COMMANDS.items():
+        if group is not None and words[0] != group:
+            continue
         doc = (cls.__doc__ or "").strip().splitlines()[0]
         lines.append(f"  {' '.join(words):<18} {doc}")
     return "\n".join(lines)
@@ -107,12 +111,16 @@ def main(argv: list[str] | None = None) -> int:
         if not argv or argv[0] in ("-h", "--help"):
             print(_usage())
             return 0
+        group = argv[0] if any(len(w) > 1 and w[0] == argv[0] for w in COMMANDS) else None
+        if group is not None and argv[1:2] in ([], ["-h"], ["--help"]):
+            print(_usage(group))
+            return 0
         if argv[0] == "--version":
             from b2m import __version__
 
             print(f"b2m {__version__}")
             return 0
-        print(f"error: unknown command {' '.join(argv[:2])!r}\n\n{_usage()}", file=sys.stderr)
+        print(f"error: unknown command {' '.join(argv[:2])!r}\n\n{_usage(group)}", file=sys.stderr)
         return 2
     try:
         cfg = tyro.cli(cls, args=argv[len(words):], prog=f"b2m {' '.join(words)}", description=cls.__doc__)

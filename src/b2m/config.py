@@ -348,6 +348,9 @@ class TrainDensityConfig:
     the density reads o_0")."""
     n_components: int = 10
     """Mixture components (the paper: 10)."""
+    hidden: int = 16
+    """Width of the two FC layers after the o_0 trunk (the paper: 16). Everything the mixture knows of o_0 passes
+    through the first: on the AVX2 AMD's eight densities 10-15 of its 16 units never fire (`b2m diagnose density`)."""
     recon_weight: float = 1.0
     """Weight of the o_0 reconstruction loss; 0 drops the decoder."""
     var_floor: float = 1e-3
@@ -384,6 +387,8 @@ class TrainDensityConfig:
             raise ValueError(f"--steps-per-episode must be in [1, --batch-size], got {self.steps_per_episode}")
         if self.n_components < 1:
             raise ValueError(f"--n-components must be >= 1, got {self.n_components}")
+        if self.hidden < 1:
+            raise ValueError(f"--hidden must be >= 1 (the paper: 16), got {self.hidden}")
         if self.recon_weight < 0:
             raise ValueError(f"--recon-weight must be >= 0, got {self.recon_weight}")
         if not 0 < self.calibration_quantile < 1:
@@ -479,6 +484,31 @@ class DiagnoseEncoderConfig:
     """Datasets to measure on: explore data (its valid episodes) and/or demonstrations (all episodes)."""
     out: Path | None = None
     """Where to write diagnostics.json and the plot (default: the run folder)."""
+
+
+@dataclass(frozen=True)
+class DiagnoseDensityConfig:
+    """Measure a trained density: valid NLL, how much it reads o_0, dead trunk channels, OOD AUROC, recovery alone."""
+
+    run: tyro.conf.Positional[Path]
+    """Run folder of the density (from `b2m train density` or `b2m ensemble`)."""
+    data: Path | None = None
+    """The demonstrations it was fitted to, measured on their held-out episodes (default: the path its config.json
+    names)."""
+    encoder: Path | None = None
+    """The encoder it was fitted with (default: the run its config.json names; checked against the recorded digest)."""
+    probes: int = 100
+    """States rebuilt in the env (b2m's own tasks only): the OOD AUROC over 2x this many pairs of a demonstrated
+    state and the same state displaced 5-15 cm, recovery alone from this many displaced states (the counts of
+    benchmarks/bench_method.py). 0: no env probes."""
+    seed: int = 0
+    """Seed of the probe states."""
+    out: Path | None = None
+    """Where to write diagnostics.json and the plots (default: the run folder)."""
+
+    def __post_init__(self) -> None:
+        if self.probes < 0:
+            raise ValueError(f"--probes must be >= 0 (0: no env probes), got {self.probes}")
 
 
 @dataclass(frozen=True)

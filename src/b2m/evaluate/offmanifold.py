@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from b2m.data import Dataset
 from b2m.envs import make_env, scene
@@ -106,33 +107,48 @@ def auroc_by_path(scores_in, scores_out, path_distance: np.ndarray) -> list[dict
     return bands
 
 
-def ood_auroc(recovery: Recovery, ds: Dataset, n: int = 200, seed: int = 0, off_path: float = 0.05,
-              open_only: bool = False) -> dict[str, Any]:
-    """AUROC of log rho, demonstrated states against the same states displaced 5-15 cm.
+def probe_log_rho(recovery: Recovery, ds: Dataset, n: int = 200, seed: int = 0, open_only: bool = False,
+                  desc: str | None = None) -> tuple[list[tuple[ProbeState, ProbeState]], np.ndarray, np.ndarray]:
+    """log rho of ``n`` demonstrated states and of the same states displaced 5-15 cm: (pairs, in (n,), out (n,)).
 
-    Also reported over the displaced states at least ``off_path`` from their episode's whole path.
-    ``open_only``: probe open-gripper states only (the kind a perturbation produces).
+    ``desc``: show a progress bar with this label.
     """
     env = make_env(ds.task, **ds.env_kwargs)
     rng = np.random.default_rng(seed)
     scores: dict[str, list[float]] = {"in": [], "out": []}
     pairs = sample_probe_states(ds, n, rng, open_only=open_only)
-    for a, b in pairs:
+    for a, b in tqdm(pairs, desc=desc, disable=desc is None, leave=False):
         for key, st in (("in", a), ("out", b)):
             first, obs, _ = place_probe(env, st)
             recovery.reset(first, ever_closed=st.ever_closed)
             scores[key].append(recovery.assess(obs)["log_rho"])
     env.close()
+    return pairs, np.asarray(scores["in"], float), np.asarray(scores["out"], float)
+
+
+def ood_auroc(recovery: Recovery, ds: Dataset, n: int = 200, seed: int = 0, off_path: float = 0.05,
+              open_only: bool = False, desc: str | None = None) -> dict[str, Any]:
+    """AUROC of log rho, demonstrated states against the same states displaced 5-15 cm.
+
+    Also reported over the displaced states at least ``off_path`` from their episode's whole path.
+    ``open_only``: probe open-gripper states only (the kind a perturbation produces).
+    """
+    pairs, inside, out = probe_log_rho(recovery, ds, n, seed, open_only, desc)
+    return summarise_probes(pairs, inside, out, off_path)
+
+
+def summarise_probes(pairs: list[tuple[ProbeState, ProbeState]], inside: np.ndarray, out: np.ndarray,
+                     off_path: float = 0.05) -> dict[str, Any]:
+    """:func:`ood_auroc`'s figures from :func:`probe_log_rho`'s scores."""
     # A state displaced off one demonstrated step can land on a later part of the same path,
     # where the density is rightly high; this subset is displaced off the whole path.
     dist = np.array([b.path_distance for _, b in pairs])
     off = dist >= off_path
-    out = np.asarray(scores["out"])
-    return {"auroc": auroc(scores["in"], out), "pairs": n,
-            "auroc_by_path_distance": auroc_by_path(scores["in"], out, dist),
-            "log_rho_in_median": float(np.median(scores["in"])), "log_rho_out_median": float(np.median(out)),
+    return {"auroc": auroc(inside, out), "pairs": len(pairs),
+            "auroc_by_path_distance": auroc_by_path(inside, out, dist),
+            "log_rho_in_median": float(np.median(inside)), "log_rho_out_median": float(np.median(out)),
             "off_path_m": off_path, "displaced_off_path": int(off.sum()),
-            "auroc_off_path": auroc(scores["in"], out[off]) if off.any() else None}
+            "auroc_off_path": auroc(inside, out[off]) if off.any() else None}
 
 
 def manifold_points(ds: Dataset) -> np.ndarray:
@@ -140,13 +156,16 @@ def manifold_points(ds: Dataset) -> np.ndarray:
 
 
 def recovery_alone(recovery: Recovery, ds: Dataset, n: int = 100, steps: int = 30, radius: float = 0.02,
-                   seed: int = 0, open_only: bool = False) -> dict[str, Any]:
-    """Follow pi_R alone for ``steps`` steps from displaced states; success = within ``radius`` of the manifold."""
+                   seed: int = 0, open_only: bool = False, desc: str | None = None) -> dict[str, Any]:
+    """Follow pi_R alone for ``steps`` steps from displaced states; success = within ``radius`` of the manifold.
+
+    ``desc``: show a progress bar with this label.
+    """
     env = make_env(ds.task, **ds.env_kwargs)
     manifold = manifold_points(ds)
     rng = np.random.default_rng(seed)
     d0, d1, flags = [], [], 0
-    for _, st in sample_probe_states(ds, n, rng, open_only=open_only):
+    for _, st in tqdm(sample_probe_states(ds, n, rng, open_only=open_only), desc=desc, disable=desc is None, leave=False):
         first, obs, info = place_probe(env, st)
         recovery.reset(first, ever_closed=st.ever_closed)
         d0.append(np.linalg.norm(manifold - info["ee_pos"], axis=1).min())

@@ -110,6 +110,7 @@ HASH_NEUTRAL: dict[tuple[str, str], Any] = {("TrainEncoderConfig", "augment_shif
                                              ("TrainEncoderConfig", "select_on"): "loss",
                                              ("TrainEncoderConfig", "warmup_steps"): 0,
                                              ("TrainDensityConfig", "warmup_steps"): 0,
+                                             ("TrainDensityConfig", "hidden"): 16,
                                              ("TrainPolicyConfig", "ema_decay"): 0.0,
                                              ("TrainPolicyConfig", "release_open_quantile"): 0.0,
                                              ("EvalConfig", "gate_hysteresis"): 0.0,
@@ -460,15 +461,8 @@ class Pipeline:
         r = self.out / "runs"
         rec = b2m.load_recovery(r / "encoder", self.density_run("pick-and-drop"))
         with open_dataset(self.out / "data" / "pick-and-drop.hdf5") as ds:
-            ep = ds.episode(ds.valid[0] if ds.valid else ds.episodes[0])
-            allz = [ds.episode(n) for n in ds.episodes]
-        first = {"image": ep.image[0], "gripper": ep.gripper[0]}
-        heights = {}
-        for g in (0, 1):
-            zs = np.concatenate([e.ee_pos[e.gripper[:, 0] == g, 2] - e.ee_pos[0, 2] for e in allz])
-            heights[g] = float(np.median(zs)) if len(zs) else 0.0
-        figs["density_slice"] = str(plots.density_slice(rec, first, heights, self.out / "plots" / "density_slice.png")
-                                    .relative_to(self.out))
+            figs["density_slice"] = str(plots.demo_density_slice(rec, ds, self.out / "plots" / "density_slice.png")
+                                        .relative_to(self.out))
         rows = []
         for (task, row, method), s in results.items():
             for metric, v in s["rates"].items():

@@ -307,6 +307,23 @@ def write_calibration(out: Path, kind: str, calib: dict[str, Any]) -> None:
     write_json(Path(out) / "config.json", run_cfg)
 
 
+def run_data_path(run: Path, trained: dict[str, Any], data: Path | None) -> Path:
+    """``data``, or the dataset that a run's stored training config (``trained``) names; it must exist."""
+    data = Path(data) if data is not None else Path(trained.get("data", ""))
+    if not data.is_file():
+        raise RunError(f"{run}: the demonstrations it was trained on ({data}) are not there; "
+                       "pass --data with that dataset")
+    return data
+
+
+def check_run_data(run: Path, trained: dict[str, Any], ds: Dataset, data: Path) -> None:
+    """Refuse a dataset of another task or image size than the one the run was trained on."""
+    for key, have in (("task", ds.task), ("image_size", ds.image_shape[0])):
+        if trained.get(key) not in (None, have):
+            raise ValueError(f"{data}: holds {key} {have!r}, but {run} was trained on {key} {trained[key]!r}; "
+                             "pass --data with the dataset it was trained on")
+
+
 def recalibrate_run(run: Path, kind: str, data: Path | None, updates: dict[str, Any],
                     compute: Callable[[Split], dict[str, Any]]) -> dict[str, Any]:
     """Recompute the ``calibration`` of a trained run on its data's held-out episodes, without retraining.
@@ -318,15 +335,9 @@ def recalibrate_run(run: Path, kind: str, data: Path | None, updates: dict[str, 
     """
     run_cfg = read_run_config(run, kind)
     trained = run_cfg.get("train", {})
-    data = Path(data) if data is not None else Path(trained.get("data", ""))
-    if not data.is_file():
-        raise RunError(f"{run}: the demonstrations it was trained on ({data}) are not there; "
-                       "pass --data with that dataset")
+    data = run_data_path(run, trained, data)
     with open_dataset(data) as ds:
-        for key, have in (("task", ds.task), ("image_size", ds.image_shape[0])):
-            if trained.get(key) not in (None, have):
-                raise ValueError(f"{data}: holds {key} {have!r}, but {run} was trained on {key} {trained[key]!r}; "
-                                 "pass --data with the dataset it was trained on")
+        check_run_data(run, trained, ds, data)
         split = Split(FlatEpisodes.load(ds, ds.train), FlatEpisodes.load(ds, ds.valid), ds.image_shape[0], ds.task)
     calib = compute(split)
     run_cfg["train"] = {**trained, **updates}

@@ -47,16 +47,10 @@ def log_rho(net: DensityNet, eps: FlatEpisodes, z: torch.Tensor, chunk: int = 51
 
 
 @torch.no_grad()
-def o0_gain(net: DensityNet, valid: FlatEpisodes, z_valid: torch.Tensor, others: FlatEpisodes,
-            n_others: int = 8) -> dict[str, float]:
-    """How much the density reads o_0: log rho(z_t | its own o_0, g_t) - log rho(z_t | another episode's o_0, g_t).
-
-    Over every held-out step and ``n_others`` first images of ``others`` (the training episodes, spread over
-    them; the same images for every step). The median is in nats; 0 means the density ignores where the object
-    stands and models the union of every episode's path, which is what the MDN fits first and, on some
-    training seeds, never leaves (docs/results.md, "How much the density reads o_0"). ``swapped_lower`` is the
-    fraction of (step, other image) pairs that the other image scores lower.
-    """
+def o0_scores(net: DensityNet, valid: FlatEpisodes, z_valid: torch.Tensor, others: FlatEpisodes,
+              n_others: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """log rho of every held-out step given its own o_0, (N,), and given each of ``n_others`` first images of
+    ``others`` (spread over them; the same images for every step), (K, N). See :func:`o0_gain`."""
     g = contexts(valid, net.cfg.phases)
 
     def given(o0: torch.Tensor, sl: slice) -> torch.Tensor:  # log rho of the steps sl, all conditioned on o0 (1, 3, H, W)
@@ -67,9 +61,24 @@ def o0_gain(net: DensityNet, valid: FlatEpisodes, z_valid: torch.Tensor, others:
     own = torch.cat([given(valid.to_float([sl.start]), sl) for sl in episodes])
     pick = np.unique(np.linspace(0, len(others.starts) - 1, min(n_others, len(others.starts))).round().astype(int))
     whole = slice(0, len(z_valid))
-    gain = torch.cat([own - given(others.to_float([int(others.starts[e])]), whole) for e in pick]).numpy()
+    swapped = torch.stack([given(others.to_float([int(others.starts[e])]), whole) for e in pick])
+    return own.numpy(), swapped.numpy()
+
+
+def o0_gain(net: DensityNet, valid: FlatEpisodes, z_valid: torch.Tensor, others: FlatEpisodes,
+            n_others: int = 8) -> dict[str, float]:
+    """How much the density reads o_0: log rho(z_t | its own o_0, g_t) - log rho(z_t | another episode's o_0, g_t).
+
+    Over every held-out step and ``n_others`` first images of ``others`` (the training episodes, spread over
+    them; the same images for every step). The median is in nats; 0 means the density ignores where the object
+    stands and models the union of every episode's path, which is what the MDN fits first and, on some
+    training seeds, never leaves (docs/results.md, "How much the density reads o_0"). ``swapped_lower`` is the
+    fraction of (step, other image) pairs that the other image scores lower.
+    """
+    own, swapped = o0_scores(net, valid, z_valid, others, n_others)
+    gain = (own[None] - swapped).reshape(-1)
     return {"o0_gain_nats_median": float(np.median(gain)), "swapped_lower": float((gain > 0).mean()),
-            "o0_images": int(len(pick))}
+            "o0_images": int(len(swapped))}
 
 
 def calibrate(net: DensityNet, valid: FlatEpisodes, z_valid: torch.Tensor, train: FlatEpisodes, q: float) -> dict[str, Any]:
@@ -107,7 +116,8 @@ def run(cfg: TrainDensityConfig) -> dict[str, Any]:
     split = start_run(cfg, check)
     train, valid, size, task = split.train, split.valid, split.image_size, split.task
     z_train, z_valid = encode_all(encoder, train), encode_all(encoder, valid)  # E is frozen
-    net = DensityNet(DensityConfig(image_size=size, n_components=cfg.n_components, decoder=cfg.recon_weight > 0,
+    net = DensityNet(DensityConfig(image_size=size, n_components=cfg.n_components, hidden=cfg.hidden,
+                                   decoder=cfg.recon_weight > 0,
                                    var_floor=cfg.var_floor, phases=cfg.phases, o0_mean_image=cfg.o0_mean_image))
     net.set_normalizer(z_train, train.to_float(torch.as_tensor(train.starts)) if cfg.o0_mean_image else None)
     net = net.to(memory_format=torch.channels_last)
@@ -165,18 +175,24 @@ def describe(calib: dict[str, Any]) -> str:
     return f"eps = {calib['eps_log']:.3f} (q = {calib['quantile']}), eta = {calib['eta'] * 100:.2f} cm/step"
 
 
+def fitted_encoder(run: Path, run_cfg: dict[str, Any], encoder: Path | None = None) -> Path:
+    """The encoder run of a density run: ``encoder`` if given, else the one its config.json names (relative, then
+    the absolute path it recorded, for a run used from another directory); refused unless its digest matches."""
+    enc_path = Path(encoder) if encoder is not None else Path(run_cfg.get("train", {}).get("encoder", ""))
+    if encoder is None and not (enc_path / "config.json").exists() and run_cfg.get("encoder_run"):
+        enc_path = Path(run_cfg["encoder_run"])
+    require_fitted_to(enc_path, run, run_cfg)
+    return enc_path
+
+
 def recalibrate(cfg: CalibrateDensityConfig) -> dict[str, Any]:
     """``b2m calibrate density``: eps of a trained density (or ensemble) run at another quantile, as training computes it."""
     set_threads()
     net, run_cfg = load_model(cfg.run, "density")
-    trained = run_cfg.get("train", {})
     made_by = EnsembleDensityConfig if isinstance(net, DensityEnsemble) else TrainDensityConfig
     q = cfg.quantile if cfg.quantile is not None else made_by.calibration_quantile
-    enc_path = Path(cfg.encoder) if cfg.encoder is not None else Path(trained.get("encoder", ""))
-    if cfg.encoder is None and not (enc_path / "config.json").exists() and run_cfg.get("encoder_run"):
-        enc_path = Path(run_cfg["encoder_run"])  # the absolute path, for a run calibrated from another directory
+    enc_path = fitted_encoder(cfg.run, run_cfg, cfg.encoder)
     encoder, _ = load_model(enc_path, "encoder")
-    require_fitted_to(enc_path, cfg.run, run_cfg)
 
     @torch.no_grad()
     def compute(split) -> dict[str, Any]:

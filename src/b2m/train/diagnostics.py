@@ -26,34 +26,53 @@ def relu_widths(encoder) -> list[int]:
     return [m.out_channels for m in encoder.trunk if isinstance(m, nn.Conv2d)] + [encoder.cfg.hidden]
 
 
+class ChannelWatch:
+    """Per-channel peak and moments of some layers' outputs over every forward pass inside the ``with`` block.
+
+    ``layers`` are modules whose outputs are post-ReLU (``nn.ReLU`` itself), or any module listed in
+    ``rectify`` too, whose output is rectified here (a Linear followed by ``F.relu``). Channels are dim 1.
+    """
+
+    def __init__(self, layers: list[nn.Module], rectify: tuple[nn.Module, ...] = ()) -> None:
+        self.layers, self.rectify = layers, rectify
+        self.peak: dict[int, torch.Tensor] = {}
+        self.moments = {k: torch.zeros(3, dtype=torch.float64) for k in range(len(layers))}  # count, sum, sum of squares
+
+    def _hook(self, k: int, layer: nn.Module):
+        def hook(_m, _i, out):  # out: (B, C, h, w) after a conv, (B, C) after an FC
+            out = out.detach().double()
+            if any(layer is r for r in self.rectify):
+                out = out.clamp_min(0)
+            p = out.amax(dim=[d for d in range(out.ndim) if d != 1]).float()
+            self.peak[k] = p if k not in self.peak else torch.maximum(self.peak[k], p)
+            self.moments[k] += torch.stack([torch.tensor(float(out.numel()), dtype=torch.float64), out.sum(),
+                                            out.square().sum()])
+        return hook
+
+    def __enter__(self) -> "ChannelWatch":
+        self.handles = [m.register_forward_hook(self._hook(k, m)) for k, m in enumerate(self.layers)]
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for h in self.handles:
+            h.remove()
+
+    def stats(self) -> dict[str, list]:
+        """``dead``: channels that never fired, per layer; ``std``: of its output over every image, position, channel."""
+        std = []
+        for k in range(len(self.layers)):
+            n, s1, s2 = self.moments[k].tolist()
+            std.append(float(max(s2 / n - (s1 / n) ** 2, 0.0) ** 0.5))
+        return {"dead": [int((self.peak[k] <= 0).sum()) for k in range(len(self.layers))], "std": std}
+
+
 @torch.no_grad()
 def _encode_with_stats(encoder, eps: FlatEpisodes, chunk: int = 512) -> tuple[torch.Tensor, dict[str, list]]:
     """E of every image of ``eps`` and, from the same forward pass, :func:`activation_stats`."""
     layers = [m for m in encoder.trunk if isinstance(m, nn.ReLU)] + [m for m in encoder.head if isinstance(m, nn.ReLU)]
-    peak: dict[int, torch.Tensor] = {}
-    moments = {k: torch.zeros(3, dtype=torch.float64) for k in range(len(layers))}  # count, sum, sum of squares
-
-    def keep(k):
-        def hook(_m, _i, out):  # out: (B, C, h, w) after a conv, (B, C) after the FC
-            out = out.detach().double()
-            p = out.amax(dim=[d for d in range(out.ndim) if d != 1]).float()
-            peak[k] = p if k not in peak else torch.maximum(peak[k], p)
-            moments[k] += torch.stack([torch.tensor(float(out.numel()), dtype=torch.float64), out.sum(),
-                                       out.square().sum()])
-        return hook
-
-    hooks = [m.register_forward_hook(keep(k)) for k, m in enumerate(layers)]
-    try:
+    with ChannelWatch(layers) as watch:
         z = encode_all(encoder, eps, chunk)
-    finally:
-        for h in hooks:
-            h.remove()
-    std = []
-    for k in range(len(layers)):
-        n, s1, s2 = moments[k].tolist()
-        std.append(float(max(s2 / n - (s1 / n) ** 2, 0.0) ** 0.5))
-    return z, {"dead": [int((peak[k] <= 0).sum()) for k in range(len(layers))], "std": std,
-               "channels": relu_widths(encoder)}
+    return z, {**watch.stats(), "channels": relu_widths(encoder)}
 
 
 def activation_stats(encoder, eps: FlatEpisodes, chunk: int = 512) -> dict[str, list]:

@@ -59,6 +59,46 @@ def density_slice(recovery, first_obs: dict[str, Any], heights: dict[int, float]
     return _save(fig, path)
 
 
+def demo_density_slice(recovery, ds, path: Path) -> Path:
+    """:func:`density_slice` for the first held-out episode of demonstrations ``ds`` (an open
+    :class:`b2m.data.Dataset`), at each gripper state's median demonstrated height above the start."""
+    ep = ds.episode(ds.valid[0] if ds.valid else ds.episodes[0])
+    eps = [ds.episode(n) for n in ds.episodes]
+    heights = {}
+    for g in (0, 1):
+        zs = np.concatenate([e.ee_pos[e.gripper[:, 0] == g, 2] - e.ee_pos[0, 2] for e in eps])
+        heights[g] = float(np.median(zs)) if len(zs) else 0.0
+    return density_slice(recovery, {"image": ep.image[0], "gripper": ep.gripper[0]}, heights, path)
+
+
+def log_rho_histograms(path: Path, own: np.ndarray, swapped: np.ndarray, eps: float | None,
+                       probes: tuple[np.ndarray, np.ndarray, float] | None = None) -> Path:
+    """Left: log rho of held-out demonstration steps given their own o_0 and given other episodes' first images
+    (a density that ignores o_0 draws the two alike). Right, with ``probes`` = (in, displaced, AUROC): log rho of
+    demonstrated states and of the same states displaced 5-15 cm. The gate's eps is the dashed line."""
+    panels = 1 + (probes is not None)
+    fig, axes = plt.subplots(1, panels, figsize=(5.5 * panels, 3.8), squeeze=False)
+    lo, hi = np.percentile(np.r_[own, swapped.ravel()], [0.5, 100])
+    series = [(axes[0][0], [(own, "own o_0", "tab:blue"), (swapped.ravel(), "another episode's o_0", "tab:orange")],
+               f"held-out steps: reads o_0 by {np.median(own[None] - swapped):+.2f} nats (median)")]
+    if probes is not None:
+        inside, out, auc = probes
+        lo = min(lo, np.percentile(out, 0.5))
+        series.append((axes[0][1], [(inside, "demonstrated state", "tab:blue"), (out, "displaced 5-15 cm", "tab:red")],
+                       f"env probes: AUROC {auc:.3f}"))
+    bins = np.linspace(lo, hi, 50)
+    for ax, data, title in series:
+        for values, label, color in data:
+            ax.hist(np.clip(values, lo, hi), bins=bins, density=True, alpha=0.5, color=color, label=label)
+        if eps is not None:
+            ax.axvline(eps, color="k", ls="--", lw=1, label=f"gate eps {eps:.2f}")
+        ax.set_xlabel("log rho (values below the axis are drawn at its left end)")
+        ax.set_title(title, fontsize=10)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
 def forced_spans(perturbed) -> list[tuple[int, int]]:
     """[(first, end)) of each run of True in a per-step ``perturbed`` trace."""
     pert = np.r_[False, np.asarray(perturbed, bool), False].astype(int)
