@@ -23,6 +23,13 @@ def test_reproduce_smoke_end_to_end(tmp_path):
     assert res["density_o0_gain_nats"] == {t: json.loads((out / "runs" / f"density-{t}" / "metrics.json").read_text())
                                            ["o0"]["o0_gain_nats_median"] for t in ("pick-and-drop", "push")}
     assert "reads o_0" in md
+    # `b2m diagnose density` of both densities, on the preset's probe counts
+    for t in ("pick-and-drop", "push"):
+        dd = res["density_diagnostics"][t]
+        assert dd["ood"]["pairs"] == 4 and dd["recovery_alone"]["starts"] == 2
+        assert dd["o0"]["o0_gain_nats_median"] == res["density_o0_gain_nats"][t]
+        assert (out / "diagnostics" / f"density-{t}" / "diagnostics.json").stat().st_size > 0
+    assert "OOD AUROC, 5-15 cm off" in md and "first-FC units that fire" in md
     for row in ("BC+R tangent", "BC+R persist"):
         assert len([c for c in res["cells"] if c["method"] == row]) == 5 and row in md
     assert "paper's method" in md and "`b2m eval --gate-persist 3`" in md
@@ -31,7 +38,8 @@ def test_reproduce_smoke_end_to_end(tmp_path):
     assert persist["gate_persist"] == 3 and persist["blend"] == "linear"
     for rel in res["figures"].values():
         assert (out / rel).stat().st_size > 0
-    assert {"latent_map", "density_slice", "success_bars", "traces_perturbed"} <= set(res["figures"])
+    assert {"latent_map", "density_slice", "success_bars", "traces_perturbed", "log_rho_pick-and-drop",
+            "log_rho_push"} <= set(res["figures"])
     assert any(k.startswith("video_") for k in res["figures"])
     log = (out / "run.log").read_text()
     assert "torch" in log and "seed=0" in log

@@ -39,7 +39,7 @@ def _paper(paper, task, row, method, metric) -> str:
 
 def write_report(out: Path, cfg, results: dict, paper: dict, diag: dict, density_nll: dict, calib: dict,
                  figs: dict[str, str], wall: float, stage_wall: dict[str, float], method_note: str = "",
-                 o0_gain: dict[str, float] | None = None) -> None:
+                 o0_gain: dict[str, float] | None = None, density_diag: dict[str, dict] | None = None) -> None:
     methods = list(dict.fromkeys(m for (_, _, m) in results))  # as evaluated: BC, BC+R, BC+R <blend>..., expert
     lines = [f"# b2m reproduction (preset `{cfg.preset}`, seed {cfg.seed})", "",
              *([method_note, ""] if method_note else []),
@@ -71,13 +71,25 @@ def write_report(out: Path, cfg, results: dict, paper: dict, diag: dict, density
     for name, d in diag["datasets"].items():
         lines.append(f"| {name} | {d['latent_error_cm_median']:.2f} | {d['latent_error_cm_p90']:.2f} | "
                      f"{100 * d['residual_fraction']:.1f} |")
-    o0_gain = o0_gain or {}
+    o0_gain, density_diag = o0_gain or {}, density_diag or {}
     # a density near 0 nats ignores o_0 (where the object stands) and models every episode's path at once
-    lines += ["", "| task | valid NLL | eps (calibrated) | eta (m/step) | reads o_0 (nats over another episode's o_0) |",
-              "|---|---|---|---|---|"]
+    lines += ["", "| task | valid NLL | eps (calibrated) | eta (m/step) | reads o_0 (nats over another episode's o_0) | "
+              "OOD AUROC, 5-15 cm off | recovery alone within 2 cm | first-FC units that fire |",
+              "|---|---|---|---|---|---|---|---|"]
     for t, nll in density_nll.items():
         gain = f"{o0_gain[t]:+.2f}" if t in o0_gain else "-"
-        lines.append(f"| {t} | {nll:.3f} | {calib[t]['eps_log']:.3f} | {calib[t]['eta']:.4f} | {gain} |")
+        dd = density_diag.get(t, {})
+        auroc = f"{dd['ood']['auroc']:.3f} ({dd['ood']['pairs']} pairs)" if dd.get("ood") else "-"
+        alone = (f"{100 * dd['recovery_alone']['success_rate']:.0f}% ({dd['recovery_alone']['starts']} starts)"
+                 if dd.get("recovery_alone") else "-")
+        alive = ", ".join(f"{m['channels'][-1] - m['dead'][-1]}/{m['channels'][-1]}" for m in dd.get("trunk", [])) or "-"
+        lines.append(f"| {t} | {nll:.3f} | {calib[t]['eps_log']:.3f} | {calib[t]['eta']:.4f} | {gain} | {auroc} | "
+                     f"{alone} | {alive} |")
+    if density_diag:
+        lines += ["", "From `b2m diagnose density` (`diagnostics/density-<task>/diagnostics.json`): the AUROC of "
+                  "log rho for held-out demonstration states against the same states displaced 5-15 cm, recovery "
+                  "alone (pi_R, BC off, 30 steps) from displaced states, and how many units of the FC after the "
+                  "density's o_0 trunk fire on some first image (all it knows of o_0 passes through them)."]
     lines += ["", "## Figures", ""] + [f"- {k}: `{v}`" for k, v in figs.items()]
     total = sum(stage_wall.values())
     lines += ["", f"Wall time of this invocation: {wall:.0f} s; all stages as they ran (cached ones included): "
@@ -91,4 +103,5 @@ def write_report(out: Path, cfg, results: dict, paper: dict, diag: dict, density
                   for (t, r, m), s in results.items()],
         "paper": [{"task": t, "row": r, "method": m, "rates": v} for (t, r), d in paper.items() for m, v in d.items()],
         "encoder": diag, "density_valid_nll": density_nll, "density_o0_gain_nats": o0_gain, "calibration": calib, "figures": figs,
+        "density_diagnostics": density_diag,
     })

@@ -63,6 +63,9 @@ class Preset:
     # (DART, `b2m collect demos --inject-noise`); the density, the encoder's diagnostics, the manifold and the
     # demonstrator row keep the clean demonstrations (docs/results.md: a density fitted to the noisy ones hurts).
     bc_inject_noise: float = 0.0
+    # `b2m diagnose density --probes` of each task's density: the OOD AUROC over 2x this many probe pairs and recovery
+    # alone from this many displaced states, as `benchmarks/bench_method.py` counts them
+    density_probes: int = 100
     caveat: str = ""  # said first in results.md: what this preset's numbers cannot show
 
 
@@ -98,8 +101,9 @@ PRESETS = {
     # row (18 cells), and 4.7 min with 300 BC steps and the paper's rows only (docs/results.md, "`quick` now
     # fits in 5 minutes").
     "quick": Preset(6, 300, 40, 20, 400, 300, 400, 20, eval_every=100, encoder_channels=32, extra_rows=(),
+                    density_probes=20, caveat=SMALL_PRESET),
+    "smoke": Preset(2, 30, 3, 2, 6, 6, 6, 2, batch_size=8, eval_every=6, videos=1, density_probes=2,
                     caveat=SMALL_PRESET),
-    "smoke": Preset(2, 30, 3, 2, 6, 6, 6, 2, batch_size=8, eval_every=6, videos=1, caveat=SMALL_PRESET),
 }
 
 
@@ -366,6 +370,20 @@ class Pipeline:
                 self.stage(self.density_stage(task), ec.out / "model.safetensors", ec,
                            lambda ec=ec: density.run_ensemble(ec), tuple(f"train {m}" for m in members))
 
+    def diagnose(self) -> dict[str, dict[str, Any]]:
+        """`b2m diagnose density` of each task's density, into <out>/diagnostics/density-<task>/."""
+        from b2m.evaluate import density_diagnostics
+
+        out = {}
+        for task in ("pick-and-drop", "push"):
+            dd = C.DiagnoseDensityConfig(run=self.density_run(task), data=self.out / "data" / f"{task}.hdf5",
+                                         encoder=self.out / "runs" / "encoder", probes=self.p.density_probes,
+                                         seed=self.cfg.seed, out=self.out / "diagnostics" / f"density-{task}")
+            self.stage(f"diagnose density-{task}", dd.out / "diagnostics.json", dd,
+                       lambda dd=dd: density_diagnostics.run(dd), (self.density_stage(task),))
+            out[task] = json.loads((dd.out / "diagnostics.json").read_text())
+        return out
+
     def density_run(self, task: str) -> Path:
         """The density BC+R uses: the trained one, or the ensemble of the preset's density seeds."""
         return self.out / "runs" / (f"density-{task}" + ("-ensemble" if self.p.density_seeds > 1 else ""))
@@ -454,10 +472,15 @@ class Pipeline:
         from b2m.viz import plots
 
         figs: dict[str, str] = {}
-        lm = self.out / "runs" / "encoder" / "latent_map.png"
-        if lm.exists():
-            shutil.copy(lm, self.out / "plots" / "latent_map.png")
-            figs["latent_map"] = "plots/latent_map.png"
+        copies = [("latent_map", self.out / "runs" / "encoder" / "latent_map.png", "latent_map.png")]
+        copies += [(f"log_rho_{t}", self.out / "diagnostics" / f"density-{t}" / "log_rho.png", f"log_rho-{t}.png")
+                   for t in ("pick-and-drop", "push")]
+        for key, src, name in copies:
+            if src.exists():
+                tmp = self.out / "plots" / f".{name}.tmp"
+                shutil.copy(src, tmp)
+                tmp.replace(self.out / "plots" / name)
+                figs[key] = f"plots/{name}"
         r = self.out / "runs"
         rec = b2m.load_recovery(r / "encoder", self.density_run("pick-and-drop"))
         with open_dataset(self.out / "data" / "pick-and-drop.hdf5") as ds:
@@ -502,7 +525,7 @@ class Pipeline:
             score_recorded(rec, eps)
         return eps
 
-    def report(self, results, figs, wall: float) -> None:
+    def report(self, results, figs, wall: float, density_diag: dict[str, dict[str, Any]]) -> None:
         from b2m.report import write_report
 
         diag = json.loads((self.out / "runs" / "encoder" / "diagnostics.json").read_text())
@@ -532,7 +555,8 @@ class Pipeline:
                          f"`b2m collect demos --inject-noise {self.p.bc_inject_noise:g}`, `{self.bc_data('pick-and-drop')[1].name}`);"
                          " the density and the demonstrator row use the clean demonstrations, as in preset `paper`.")
         note = " ".join(notes)
-        write_report(self.out, self.cfg, results, PAPER, diag, dens, calib, figs, wall, self.stage_wall, note, o0)
+        write_report(self.out, self.cfg, results, PAPER, diag, dens, calib, figs, wall, self.stage_wall, note, o0,
+                     density_diag)
 
 
 def run(cfg: C.ReproduceConfig) -> None:
@@ -545,8 +569,9 @@ def run(cfg: C.ReproduceConfig) -> None:
            f"mujoco {__import__('mujoco').__version__}")
     pl.collect()
     pl.train()
+    density_diag = pl.diagnose()
     results = pl.evaluate()
     figs = pl.figures(results)
     wall = time.perf_counter() - t0
-    pl.report(results, figs, wall)
+    pl.report(results, figs, wall, density_diag)
     pl.log(f"wrote {pl.out / 'results.md'} and {pl.out / 'results.json'} in {wall:.0f} s")
