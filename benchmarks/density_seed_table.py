@@ -29,7 +29,7 @@ CELLS = {"nominal": ("nominal", "bc-pick-and-drop-nominal"), "perturbed": ("pert
          "shifted-nominal": ("shifted-nominal", "bc-pick-and-drop-shift1-nominal"),
          "shifted-perturbed": ("shifted-perturbed", "bc-pick-and-drop-shift1-perturbed"),
          "push": ("push", "bc-push-nominal")}
-ROWS = ["", "-d0-w200", "-d1", "-d1-w200", "-d2", "-d2-w200", "-d3", "-d4", "-d0-4-top3"]
+ROWS = ["", "-d0-w200", "-d1", "-d1-w200", "-d2", "-d2-w200", "-d3", "-d4", "-d0-4-top3", "-d0-h64", "-d1-h64", "-d2-h64"]
 
 
 def cell_files(results: Path, row: str, cell: str, seed: int, blend: str) -> Path:
@@ -40,6 +40,8 @@ def cell_files(results: Path, row: str, cell: str, seed: int, blend: str) -> Pat
     if row == "-d0-4-top3":
         return results / "density-warmup" / f"s{seed}-{warm}-top3{tag}.json"
     d, *w = row[1:].split("-")
+    if w and w[0].startswith("h"):  # `benchmarks/density_hidden.sh`'s
+        return results / "density-hidden" / f"s{seed}-{warm}-{d}-{w[0]}{tag}.json"
     return results / "density-warmup" / f"s{seed}-{warm}-{d}-{w[0] if w else 'w0'}{tag}.json"
 
 
@@ -55,9 +57,17 @@ def pooled(files: list[Path]) -> float | None:
 
 
 def probe_rows(paths: list[Path], task: str) -> dict[str, dict]:
+    """Rows of `benchmarks/density_probes.py` JSONs, or of `b2m diagnose density`'s diagnostics.json (one density each)."""
     out = {}
     for p in paths:
-        for r in json.loads(p.read_text())["rows"]:
+        d = json.loads(p.read_text())
+        if "rows" not in d:  # diagnostics.json
+            run = Path(d["run"])
+            m = json.loads((run / "metrics.json").read_text()) if (run / "metrics.json").exists() else {}
+            d = {"rows": [{"density": run.name, "valid_nll": d["valid_nll"], "best_step": m.get("best_step"),
+                           "o0_gain": d["o0"]["o0_gain_nats_median"], "auroc": d["ood"]["auroc"],
+                           "recovery_alone": d["recovery_alone"]["success_rate"]}]}
+        for r in d["rows"]:
             out[r["density"].split("/")[-1][len(f"density-{task}"):]] = r
     return out
 
@@ -76,7 +86,7 @@ def main() -> None:
           "nominal | perturbed | shifted nominal | shifted + perturbed | push (push density: o_0; AUROC) | sum |")
     print("|" + "---|" * 12)
     for row in ROWS:
-        if not cell_files(a.results, row, "nominal", a.seeds[0], "linear").exists():
+        if not all(cell_files(a.results, row, "nominal", s, "linear").exists() for s in a.seeds):
             continue
         rates = {b: {c: pooled([cell_files(a.results, row, c, s, b) for s in a.seeds]) for c in CELLS}
                  for b in ("linear", "tangent")}
@@ -89,25 +99,31 @@ def main() -> None:
 
         def two(c):
             lin, tan = rates["linear"][c], rates["tangent"][c]
-            return f"{lin:.1f}" + (f" ({tan:.1f})" if tan is not None else "")
+            return ("-" if lin is None else f"{lin:.1f}") + (f" ({tan:.1f})" if tan is not None else "")
         sums = {b: sum(v.values()) if None not in v.values() else None for b, v in rates.items()}
         probe = (f"{p['best_step']} | {p['valid_nll']:.3f} | {p['o0_gain']:+.2f} | {p['auroc']:.3f}; "
                  f"{100 * p['recovery_alone']:.0f}%" if p else "- | - | - | -")
         push = f" ({q['o0_gain']:+.2f}; {q['auroc']:.3f})" if q else ""
-        total = f"{sums['linear']:.1f}" + (f" ({sums['tangent']:.1f})" if sums["tangent"] is not None else "")
+        total = ("-" if sums["linear"] is None else f"{sums['linear']:.1f}") + (f" ({sums['tangent']:.1f})" if sums["tangent"] is not None else "")
         print(f"| {row or 'shipped (seed 0)'} | {probe} | {fell:.1f}% | " + " | ".join(two(c) for c in list(CELLS)[:4])
               + f" | {two('push')}{push} | {total} |")
     # means over groups of rows: every seed without warmup, and seeds 0-2 without and with it (the warmup's control)
     means = {}
     for name, group in (("seeds 0-4, no warmup", ["", "-d1", "-d2", "-d3", "-d4"]), ("seeds 0-2, no warmup", ["", "-d1", "-d2"]),
-                        ("seeds 0-2, warmup 200", ["-d0-w200", "-d1-w200", "-d2-w200"])):
+                        ("seeds 0-2, warmup 200", ["-d0-w200", "-d1-w200", "-d2-w200"]),
+                        ("seeds 0-2, hidden 64", ["-d0-h64", "-d1-h64", "-d2-h64"])):
         got = [r for r in rows if r["density"][len("density-pick-and-drop"):] in group]
         if len(got) != len(group):
             continue
-        means[name] = {b: {c: float(np.mean([r["rates"][b][c] for r in got])) for c in CELLS} for b in ("linear", "tangent")}
+        means[name] = {b: {c: None if any(r["rates"][b][c] is None for r in got)
+                           else float(np.mean([r["rates"][b][c] for r in got])) for c in CELLS} for b in ("linear", "tangent")}
         m = means[name]
-        print(f"| mean of {name} | | | | | | " + " | ".join(f"{m['linear'][c]:.1f} ({m['tangent'][c]:.1f})" for c in CELLS)
-              + f" | {sum(m['linear'].values()):.1f} ({sum(m['tangent'].values()):.1f}) |")
+
+        def both(lin, tan):
+            return f"{lin:.1f}" + (f" ({tan:.1f})" if tan is not None else "")
+        tangent_sum = None if None in m["tangent"].values() else sum(m["tangent"].values())
+        print(f"| mean of {name} | | | | | | " + " | ".join(both(m["linear"][c], m["tangent"][c]) for c in CELLS)
+              + f" | {both(sum(m['linear'].values()), tangent_sum)} |")
     # rank correlations over the single densities (the ensemble has no probes row)
     single = [r for r in rows if r["probes"]]
     series = {"reads o_0": [r["probes"]["o0_gain"] for r in single], "valid NLL": [r["probes"]["valid_nll"] for r in single],
