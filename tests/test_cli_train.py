@@ -463,6 +463,12 @@ def test_own_data_written_from_arrays_trains_and_recovers(runs, tiny_demos, tmp_
     for t in (0, len(ep) // 2, len(ep) - 1):
         action, info = agent.act({"image": ep.image[t], "gripper": ep.gripper[t]})
         assert action.shape == (4,) and np.isfinite(action).all() and 0.0 <= info["rho_bar"] <= 1.0
+    # the density is measured without an env: no probes (its task is not b2m's), the rest as on b2m's data
+    from b2m.evaluate.density_diagnostics import diagnose_density
+
+    d = diagnose_density(den)
+    assert d["ood"] is None and "'my-robot' is not one of b2m's" in d["probes_skipped"]
+    assert np.isfinite(d["valid_nll"]) and d["o0"]["o0_images"] >= 1 and (den / "log_rho.png").stat().st_size > 0
 
 
 @pytest.mark.parametrize("persist, hysteresis", [(1, 0.0), (3, 0.0), (1, 1.0)])
