@@ -747,7 +747,7 @@ class CollectRolloutsConfig:
 
 
 # The presets of `b2m reproduce` (b2m.evaluate.reproduce.PRESETS holds their settings; a test keeps the two equal).
-PRESET_NAMES = ("paper", "paper-resnet18", "paper-ensemble", "paper-dart", "quick", "smoke")
+PRESET_NAMES = ("paper", "paper-resnet18", "paper-ensemble", "paper-dart", "paper-hidden64", "quick", "smoke")
 
 
 @dataclass(frozen=True)
@@ -762,6 +762,8 @@ class ReproduceConfig:
     averaged by `b2m ensemble`, and the tangent blend: b2m's best measured recovery; 8 more density trainings),
     'paper-dart' (the same as 'paper', with every BC trained on demonstrations collected with 1 cm of injected noise,
     DART; the density on the clean ones; b2m's, beyond the paper's protocol),
+    'paper-hidden64' (the same as 'paper', with 64 units instead of the paper's 16 in the FC after the density's o_0
+    trunk, `b2m train density --hidden 64`; b2m's),
     'quick' (a first look at every stage, plot and video on small data and budgets: 4.7 min on 2 AMD cores; too small
     to show the method's effect) or 'smoke' (tiny, for CI)."""
     seed: int = 0
