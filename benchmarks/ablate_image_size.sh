@@ -21,7 +21,7 @@ timed collect-demos $B collect demos --task pick-and-drop --image-size $SIZE --o
 timed train-encoder $B train encoder --data $D/explore.hdf5 --out $R/encoder --overwrite --diagnose-data $D/pick-and-drop.hdf5
 grep -a "^encoder:" $OUT/train-encoder.log
 timed train-policy $B train policy --data $D/pick-and-drop.hdf5 --out $R/bc-pick-and-drop --overwrite
-timed train-density $B train density --data $D/pick-and-drop.hdf5 --encoder $R/encoder --out $R/density-pick-and-drop --overwrite
+timed train-density $B train density --hidden ${DENSITY_HIDDEN:-16} --data $D/pick-and-drop.hdf5 --encoder $R/encoder --out $R/density-pick-and-drop --overwrite
 grep -a "^density:" $OUT/train-density.log
 BCR="--encoder $R/encoder --density $R/density-pick-and-drop --blend linear"  # the paper's blend, as measured
 for s in 0 1; do

@@ -22,7 +22,7 @@ mkdir -p $OUT $DIAG
 source benchmarks/common.sh
 for d in $DSEEDS; do
   for task in pick-and-drop push; do
-    train_density $R/data/$task.hdf5 $RUNS/encoder $RUNS/density-$task-d$d-h$H --seed $d --hidden $H
+    DENSITY_HIDDEN=$H train_density $R/data/$task.hdf5 $RUNS/encoder $RUNS/density-$task-d$d-h$H --seed $d
   done
   for s in $SEEDS; do
     for c in nominal perturbed; do

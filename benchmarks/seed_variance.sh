@@ -22,7 +22,7 @@ for s in $SEEDS; do
       ev bcr-bc-s$s $c --policy $R/seeds/bc-s$s --encoder $R/runs/encoder --density $R/runs/density-pick-and-drop --blend linear
     done
   else
-    $B train density --data $R/data/pick-and-drop.hdf5 --encoder $R/runs/encoder --out $R/seeds/density-s$s \
+    $B train density --hidden ${DENSITY_HIDDEN:-16} --data $R/data/pick-and-drop.hdf5 --encoder $R/runs/encoder --out $R/seeds/density-s$s \
       --seed $s --overwrite
     for c in nominal perturbed; do
       ev bcr-density-s$s $c --policy $R/runs/bc-pick-and-drop --encoder $R/runs/encoder --density $R/seeds/density-s$s --blend linear
