@@ -268,7 +268,7 @@ def test_density_config_errors():
     for kwargs, msg in (({"warmup_steps": 4000}, r"--warmup-steps must be in \[0, --steps\)"),
                         ({"warmup_steps": -1}, r"--warmup-steps must be in \[0, --steps\)"),
                         ({"steps_per_episode": 0}, r"--steps-per-episode must be in \[1, --batch-size\]"),
-                        ({"hidden": 0}, r"--hidden must be >= 1 \(b2m's default 64, the paper's 16\), got 0")):
+                        ({"hidden": 0}, r"--hidden must be >= 1 \(the paper's and the default: 16\), got 0")):
         with pytest.raises(ValueError, match=msg):
             TrainDensityConfig(**kwargs)
 

@@ -129,7 +129,7 @@ def test_the_config_accepts_exactly_the_presets_that_exist():
     # the paper-sized presets differ from `paper` only where they say
     assert PRESETS["paper-dart"].bc_inject_noise == 0.01 and PAPER_PRESET.bc_inject_noise == 0.0
     assert PRESETS["paper-resnet18"].explore_steps == PAPER_PRESET.explore_steps == 800
-    assert PRESETS["paper-hidden16"].density_hidden == 16 and PAPER_PRESET.density_hidden == 64
+    assert PRESETS["paper-hidden64"].density_hidden == 64 and PAPER_PRESET.density_hidden == 16
 
 
 def test_a_field_added_at_its_neutral_value_keeps_the_stage_hash(tmp_path):

@@ -348,13 +348,12 @@ class TrainDensityConfig:
     the density reads o_0")."""
     n_components: int = 10
     """Mixture components (the paper: 10)."""
-    hidden: int = 64
-    """Width of the two FC layers after the o_0 trunk: **64, b2m's** (the paper's 16 until 2026-12-22). Everything
-    the mixture knows of o_0 passes through the first, and on the AVX2 AMD's eight 16-unit densities only 1-6 of its
-    units ever fired (`b2m diagnose density`). With 64, paired on the same 300 episodes against the 16-unit density of
-    the same seed, the paper's method dropped +5.7 points at nominal and +13.7 after a push, and completed 5.7 fewer
-    pushes; over three density seeds the five cells summed to 253.8 against 244.2 (docs/results.md, "The density's
-    o_0 trunk"). It also scores a higher OOD AUROC, and brings fewer displaced states back by recovery alone."""
+    hidden: int = 16
+    """Width of the two FC layers after the o_0 trunk (the paper: 16). Everything the mixture knows of o_0 passes
+    through the first, and on the AVX2 AMD's eight 16-unit densities only 1-6 of its units ever fired (`b2m diagnose
+    density`). 64 (b2m's variant, `--preset paper-hidden64`) makes every density read o_0, raises the OOD AUROC and
+    the nominal drop rate, and with density seed 0 rescued far more after a push; but over density seeds 0-3 it
+    rescued no more on average (docs/results.md, "The density's o_0 trunk"), so the default stays the paper's."""
     recon_weight: float = 1.0
     """Weight of the o_0 reconstruction loss; 0 drops the decoder."""
     var_floor: float = 1e-3
@@ -392,7 +391,7 @@ class TrainDensityConfig:
         if self.n_components < 1:
             raise ValueError(f"--n-components must be >= 1, got {self.n_components}")
         if self.hidden < 1:
-            raise ValueError(f"--hidden must be >= 1 (b2m's default 64, the paper's 16), got {self.hidden}")
+            raise ValueError(f"--hidden must be >= 1 (the paper's and the default: 16), got {self.hidden}")
         if self.recon_weight < 0:
             raise ValueError(f"--recon-weight must be >= 0, got {self.recon_weight}")
         if not 0 < self.calibration_quantile < 1:
@@ -751,7 +750,7 @@ class CollectRolloutsConfig:
 
 
 # The presets of `b2m reproduce` (b2m.evaluate.reproduce.PRESETS holds their settings; a test keeps the two equal).
-PRESET_NAMES = ("paper", "paper-resnet18", "paper-ensemble", "paper-dart", "paper-hidden16", "quick", "smoke")
+PRESET_NAMES = ("paper", "paper-resnet18", "paper-ensemble", "paper-dart", "paper-hidden64", "quick", "smoke")
 
 
 @dataclass(frozen=True)
@@ -766,8 +765,8 @@ class ReproduceConfig:
     averaged by `b2m ensemble`, and the tangent blend: b2m's best measured recovery; 8 more density trainings),
     'paper-dart' (the same as 'paper', with every BC trained on demonstrations collected with 1 cm of injected noise,
     DART; the density on the clean ones; b2m's, beyond the paper's protocol),
-    'paper-hidden16' (the same as 'paper', with the paper's 16 units instead of b2m's 64 in the FC after the
-    density's o_0 trunk, `b2m train density --hidden 16`: the default until 2026-12-22),
+    'paper-hidden64' (the same as 'paper', with 64 units instead of the paper's 16 in the FC after the density's o_0
+    trunk, `b2m train density --hidden 64`; b2m's),
     'quick' (a first look at every stage, plot and video on small data and budgets: 4.7 min on 2 AMD cores; too small
     to show the method's effect) or 'smoke' (tiny, for CI)."""
     seed: int = 0

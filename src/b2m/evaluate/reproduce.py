@@ -55,7 +55,7 @@ class Preset:
     policy_precision: str = "auto"  # as `b2m train policy --precision`
     density_seeds: int = 1  # > 1: that many density seeds per task, averaged by `b2m ensemble`
     density_keep: int | None = None  # with density_seeds > 1: average only the best this many by valid NLL (--keep)
-    density_hidden: int = 64  # as `b2m train density --hidden`: b2m's 64 units after the o_0 trunk, or the paper's 16
+    density_hidden: int = 16  # as `b2m train density --hidden`: the paper's 16 units after the o_0 trunk, or b2m's 64
     blend: str = "linear"  # BC+R's blend, as in `b2m eval --blend`: the paper's, so that BC+R is the paper's method
     # More BC+R rows ("BC+R tangent", ...), the same BC, encoder and density with one of b2m's variants each
     # (EXTRA_ROWS), beside the paper's method.
@@ -97,9 +97,9 @@ PRESETS = {
     # "Noise injection while collecting (DART) against recovery"): BC comes back from the push by itself in about
     # half the episodes, and recovery adds to it.
     "paper-dart": replace(PAPER_PRESET, bc_inject_noise=0.01),
-    # The paper's 16 units in the FC after the density's o_0 trunk, b2m's default until 2026-12-22 (docs/results.md,
-    # "The density's o_0 trunk": they keep 1-6 alive, and 64 dropped more at nominal and after a push).
-    "paper-hidden16": replace(PAPER_PRESET, density_hidden=16),
+    # b2m's wider FC after the density's o_0 trunk (docs/results.md, "The density's o_0 trunk"): the paper's 16 units
+    # keep 1-6 alive; 64 reads o_0 on every seed and drops more at nominal, and rescues about as much on average.
+    "paper-hidden64": replace(PAPER_PRESET, density_hidden=64),
     # A first look at every stage, plot and video, not at the method's effect: its 20-episode cells on 40
     # demonstrations mean little. On 2 AMD cores without AMX it took 5.7 min with 400 BC steps and the tangent
     # row (18 cells), and 4.7 min with 300 BC steps and the paper's rows only (docs/results.md, "`quick` now
@@ -555,7 +555,7 @@ class Pipeline:
         notes.append(f"The density's FC after its o_0 trunk has {self.p.density_hidden} units "
                      f"(`b2m train density --hidden {self.p.density_hidden}`): "
                      + ("the paper's network." if self.p.density_hidden == 16 else
-                        "b2m's default; the paper's network has 16 (preset `paper-hidden16`)."))
+                        "**b2m's variant, not the paper's network**, which has 16."))
         for r in self.p.extra_rows:
             notes.append(f"BC+R {r} is the same BC, encoder and density with {EXTRA_ROWS[r][1]}.")
         if self.p.bc_inject_noise:
