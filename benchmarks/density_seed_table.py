@@ -29,7 +29,7 @@ CELLS = {"nominal": ("nominal", "bc-pick-and-drop-nominal"), "perturbed": ("pert
          "shifted-nominal": ("shifted-nominal", "bc-pick-and-drop-shift1-nominal"),
          "shifted-perturbed": ("shifted-perturbed", "bc-pick-and-drop-shift1-perturbed"),
          "push": ("push", "bc-push-nominal")}
-ROWS = ["", "-d0-w200", "-d1", "-d1-w200", "-d2", "-d2-w200", "-d3", "-d4", "-d0-4-top3", "-d0-h64", "-d1-h64", "-d2-h64"]
+ROWS = ["", "-d0-w200", "-d1", "-d1-w200", "-d2", "-d2-w200", "-d3", "-d4", "-d0-4-top3", "-d0-h64", "-d1-h64", "-d2-h64", "-d3-h64", "-d4-h64"]
 
 
 def cell_files(results: Path, row: str, cell: str, seed: int, blend: str) -> Path:
@@ -111,7 +111,8 @@ def main() -> None:
     means = {}
     for name, group in (("seeds 0-4, no warmup", ["", "-d1", "-d2", "-d3", "-d4"]), ("seeds 0-2, no warmup", ["", "-d1", "-d2"]),
                         ("seeds 0-2, warmup 200", ["-d0-w200", "-d1-w200", "-d2-w200"]),
-                        ("seeds 0-2, hidden 64", ["-d0-h64", "-d1-h64", "-d2-h64"])):
+                        ("seeds 0-2, hidden 64", ["-d0-h64", "-d1-h64", "-d2-h64"]),
+                        ("seeds 0-4, hidden 64", ["-d0-h64", "-d1-h64", "-d2-h64", "-d3-h64", "-d4-h64"])):
         got = [r for r in rows if r["density"][len("density-pick-and-drop"):] in group]
         if len(got) != len(group):
             continue

@@ -352,8 +352,9 @@ class TrainDensityConfig:
     """Width of the two FC layers after the o_0 trunk (the paper: 16). Everything the mixture knows of o_0 passes
     through the first, and on the AVX2 AMD's eight 16-unit densities only 1-6 of its units ever fired (`b2m diagnose
     density`). 64 (b2m's variant, `--preset paper-hidden64`) makes every density read o_0, raises the OOD AUROC and
-    the nominal drop rate, and with density seed 0 rescued far more after a push; but over density seeds 0-3 it
-    rescued no more on average (docs/results.md, "The density's o_0 trunk"), so the default stays the paper's."""
+    the nominal drop rate, and with density seed 0 rescued far more after a push; but over density seeds 0-4 it
+    rescued less after a push (30.5% against 35.4%; docs/results.md, "The density's o_0 trunk"), so the default
+    stays the paper's."""
     recon_weight: float = 1.0
     """Weight of the o_0 reconstruction loss; 0 drops the decoder."""
     var_floor: float = 1e-3

@@ -98,7 +98,7 @@ PRESETS = {
     # half the episodes, and recovery adds to it.
     "paper-dart": replace(PAPER_PRESET, bc_inject_noise=0.01),
     # b2m's wider FC after the density's o_0 trunk (docs/results.md, "The density's o_0 trunk"): the paper's 16 units
-    # keep 1-6 alive; 64 reads o_0 on every seed and drops more at nominal, and rescues about as much on average.
+    # keep 1-6 alive; 64 reads o_0 on every seed and drops more at nominal, but rescues less after a push on average.
     "paper-hidden64": replace(PAPER_PRESET, density_hidden=64),
     # A first look at every stage, plot and video, not at the method's effect: its 20-episode cells on 40
     # demonstrations mean little. On 2 AMD cores without AMX it took 5.7 min with 400 BC steps and the tangent
