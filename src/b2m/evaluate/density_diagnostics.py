@@ -33,7 +33,7 @@ from b2m.models.checkpoint import read_run_config, write_json
 from b2m.models.density import DensityEnsemble, DensityNet
 from b2m.recovery import load_recovery
 from b2m.train.common import check_run_data, run_data_path, set_threads
-from b2m.train.density import check_demos, fitted_encoder, log_rho, o0_scores
+from b2m.train.density import check_demos, fitted_encoder, o0_scores, summarise_o0
 from b2m.train.diagnostics import ChannelWatch
 from b2m.train.encoder import encode_all
 from b2m.viz import plots
@@ -86,21 +86,19 @@ def diagnose_density(run: Path, data: Path | None = None, encoder: Path | None =
         task = ds.task
         out.mkdir(parents=True, exist_ok=True)  # only once the data is known to be usable
         z_valid = encode_all(rec.encoder, valid)
-        lr = log_rho(net, valid, z_valid)
+        # log rho of every held-out step given its own o_0 (the valid NLL's), and given other episodes' first images
         own, swapped = o0_scores(net, valid, z_valid, train)
-        gain = (own[None] - swapped).reshape(-1)
         first = torch.cat([train.to_float(torch.as_tensor(train.starts)), valid.to_float(torch.as_tensor(valid.starts))])
         members = list(net.members) if isinstance(net, DensityEnsemble) else [net]
         result: dict[str, Any] = {
             "run": str(run), "data": str(data), "encoder": str(enc_path), "task": task,
             "held_out": {"episodes": len(valid.lengths), "steps": int(valid.lengths.sum())},
-            "valid_nll": -float(lr.mean()),
-            "log_rho_valid": _quantiles(lr),
+            "valid_nll": -float(own.mean()),
+            "log_rho_valid": _quantiles(own),
             "calibration": calib,
             # eps at the run's own quantile, on these held-out episodes: equal to the stored one on the training data
-            "eps_here": float(np.quantile(lr, calib["quantile"])) if "quantile" in calib else None,
-            "o0": {"o0_gain_nats_median": float(np.median(gain)), "swapped_lower": float((gain > 0).mean()),
-                   "o0_images": int(len(swapped))},
+            "eps_here": float(np.quantile(own, calib["quantile"])) if "quantile" in calib else None,
+            "o0": summarise_o0(own, swapped),
             "trunk": [trunk_stats(m, first) for m in members],
         }
         probe_in = None

@@ -75,7 +75,11 @@ def o0_gain(net: DensityNet, valid: FlatEpisodes, z_valid: torch.Tensor, others:
     training seeds, never leaves (docs/results.md, "How much the density reads o_0"). ``swapped_lower`` is the
     fraction of (step, other image) pairs that the other image scores lower.
     """
-    own, swapped = o0_scores(net, valid, z_valid, others, n_others)
+    return summarise_o0(*o0_scores(net, valid, z_valid, others, n_others))
+
+
+def summarise_o0(own: np.ndarray, swapped: np.ndarray) -> dict[str, float]:
+    """:func:`o0_gain`'s figures from :func:`o0_scores`' (N,) and (K, N) log rho."""
     gain = (own[None] - swapped).reshape(-1)
     return {"o0_gain_nats_median": float(np.median(gain)), "swapped_lower": float((gain > 0).mean()),
             "o0_images": int(len(swapped))}
