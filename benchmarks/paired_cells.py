@@ -2,6 +2,7 @@
 
     python benchmarks/paired_cells.py --results results --seeds 0 1 2 --row linear --tag amd-avx2
     python benchmarks/paired_cells.py --results results --seeds 0 1 2 --row tangent --tag amd-avx2
+    python benchmarks/paired_cells.py --results results --seeds 0 1 2 --row tangent-persist3 --against tangent --tag amd-avx2
     python benchmarks/paired_cells.py --results results --seeds 0 1 2 3 4 --against linear --row carry --tag amd-avx2
 
 Reads the eval JSONLs of a `b2m reproduce` folder (seed 0: ``<results>/evals``), of
@@ -43,7 +44,8 @@ CELLS = {
 }
 # row -> (suffix of the seed-0 file in evals/, suffix in blend/, suffix in eps-quantile/); None: not there
 ROWS = {"bc": ("BC", "bc", "bc"), "linear": ("BCpR", "linear", "q0.02"),
-        "tangent": ("BCpR-tangent", "tangent", None), "persist3": ("BCpR-persist", "linear-p3", None)}
+        "tangent": ("BCpR-tangent", "tangent", None), "persist3": ("BCpR-persist", "linear-p3", None),
+        "tangent-persist3": (None, "tangent-p3", None)}  # both b2m variants: PERSIST=3 BLENDS=tangent blend_variants.sh
 # row -> (folder under <results>, suffix) of explore_carry.sh's files; -sS: its encoder with training seed S
 # (ENC_SEED=S); default-sS: the control, the default D' with encoder seed S (P=0); -eq: its checkpoint picked on
 # the valid equivariance residual (SELECT=equivariance); -w200: its lr warmed up over 200 steps (WARMUP=200)
@@ -65,7 +67,7 @@ def jsonl(results: Path, seed: int, cell: str, row: str) -> Path:
         folder, suffix = CARRY_ROWS[row]
         return results / folder / f"s{seed}-{carry_bc}-{condition}{suffix}.jsonl"
     evals, blend, eps = ROWS[row]
-    places = [results / "evals" / f"{stem}-{evals}.jsonl"] if seed == 0 else []
+    places = [results / "evals" / f"{stem}-{evals}.jsonl"] if seed == 0 and evals is not None else []
     places.append(results / "blend" / f"s{seed}-{cell}-{blend}.jsonl")
     if eps is not None:
         places.append(results / "eps-quantile" / f"{cell}-{eps}-s{seed}.jsonl")

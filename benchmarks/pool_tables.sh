@@ -2,16 +2,30 @@
 # Every cell of the tables pooled over evaluation seeds 0-2: seed 0 from `b2m reproduce` (<results>/evals/), seeds
 # 1 and 2 from `bash benchmarks/blend_variants.sh <results> 1 2` and `PERSIST=3 SKIP_BC=1 BLENDS=linear bash
 # benchmarks/blend_variants.sh <results> 1 2` (<results>/blend/).
-#   bash benchmarks/pool_tables.sh [results]
+#   bash benchmarks/pool_tables.sh [results] [SEEDS...]
+# Other seeds (e.g. `3 4`, disjoint from the tables') are read from <results>/blend/; seed 0, where it is asked for,
+# always from <results>/evals/ (the tangent blend behind the waiting gate, which the reproduction does not run: blend/).
 # Prints one line per cell and method (BC, BC+R linear, tangent, persist 3): successes, rate, 95% Wilson interval.
+# Where `PERSIST=3 SKIP_BC=1 BLENDS=tangent bash benchmarks/blend_variants.sh <results> SEEDS` ran, also the
+# tangent blend behind the waiting gate (both of b2m's variants at once).
 set -euo pipefail
-R=${1:-results}; E=$R/evals; B=$R/blend
+R=${1:-results}; shift || true
+SEEDS=(${*:-0 1 2}); E=$R/evals; B=$R/blend
 args=()
+files() {  # cell, suffix in blend/, suffix in evals/ (the reproduction's seed 0)
+  local s
+  for s in "${SEEDS[@]}"; do
+    if [ "$s" = 0 ] && [ -n "$3" ]; then echo "$E/$e0-$3.json"; else echo "$B/s$s-$1-$2.json"; fi
+  done
+}
 for cell in nominal perturbed shifted-nominal shifted-perturbed push; do
   case $cell in push) e0=push-nominal;; *) e0=pick-and-drop-$cell;; esac
-  args+=(--group "$cell BC" $E/$e0-BC.json $B/s1-$cell-bc.json $B/s2-$cell-bc.json)
-  args+=(--group "$cell BC+R linear" $E/$e0-BCpR.json $B/s1-$cell-linear.json $B/s2-$cell-linear.json)
-  args+=(--group "$cell BC+R tangent" $E/$e0-BCpR-tangent.json $B/s1-$cell-tangent.json $B/s2-$cell-tangent.json)
-  args+=(--group "$cell BC+R persist3" $E/$e0-BCpR-persist.json $B/s1-$cell-linear-p3.json $B/s2-$cell-linear-p3.json)
+  args+=(--group "$cell BC" $(files $cell bc BC))
+  args+=(--group "$cell BC+R linear" $(files $cell linear BCpR))
+  args+=(--group "$cell BC+R tangent" $(files $cell tangent BCpR-tangent))
+  args+=(--group "$cell BC+R persist3" $(files $cell linear-p3 BCpR-persist))
+  if [ -e $B/s${SEEDS[0]}-$cell-tangent-p3.json ]; then
+    args+=(--group "$cell BC+R tangent persist3" $(files $cell tangent-p3 ""))
+  fi
 done
 .venv/bin/python benchmarks/pool_cells.py "${args[@]}"
