@@ -15,10 +15,12 @@
 #   ETA_SCALE=1.5 PERSIST=3 SKIP_BC=1 BLENDS=linear bash benchmarks/blend_variants.sh results 1
 # HYST=H passes `--gate-hysteresis H` (nats; names end in -hH):
 #   HYST=1.5 SKIP_BC=1 BLENDS=linear bash benchmarks/blend_variants.sh results 1
+# RELEASE=R passes `--gate-release R` (recovery hands back after R steps on the data in a row; names end in -rR):
+#   RELEASE=3 PERSIST=3 SKIP_BC=1 BLENDS="linear tangent" bash benchmarks/blend_variants.sh results 3 4
 set -euo pipefail
 R=${1:-results}; shift || true
 SEEDS=${*:-1 2}
-BLENDS=${BLENDS:-linear tangent}; SUFFIX=${DENSITY_SUFFIX:-}; PERSIST=${PERSIST:-1}; SKIP_BC=${SKIP_BC:-}; ETA_SCALE=${ETA_SCALE:-1}; HYST=${HYST:-0}
+BLENDS=${BLENDS:-linear tangent}; SUFFIX=${DENSITY_SUFFIX:-}; PERSIST=${PERSIST:-1}; SKIP_BC=${SKIP_BC:-}; ETA_SCALE=${ETA_SCALE:-1}; HYST=${HYST:-0}; RELEASE=${RELEASE:-1}
 export MUJOCO_GL=egl
 B=.venv/bin/b2m; RUNS=$R/runs; OUT=$R/blend; mkdir -p $OUT
 source benchmarks/common.sh
@@ -26,6 +28,7 @@ cell() {  # seed, label, task, policy, density, condition
   local s=$1 label=$2 task=$3 pol=$4 den=$5$SUFFIX c=$6 tag=${SUFFIX#-}
   [ "$PERSIST" = 1 ] || tag=${tag:+$tag-}p$PERSIST
   [ "$HYST" = 0 ] || tag=${tag:+$tag-}h$HYST
+  [ "$RELEASE" = 1 ] || tag=${tag:+$tag-}r$RELEASE
   local eta=()
   if [ "$ETA_SCALE" != 1 ]; then
     tag=${tag:+$tag-}e$ETA_SCALE
@@ -38,7 +41,7 @@ cell() {  # seed, label, task, policy, density, condition
   for blend in $BLENDS; do
     local f=$OUT/s$s-$label-$blend${tag:+-$tag}.json
     $B eval --task $task --condition $c --policy $RUNS/$pol --encoder $RUNS/encoder --density $RUNS/$den \
-       --blend $blend --gate-persist $PERSIST --gate-hysteresis $HYST "${eta[@]}" --seed $s --out $f > /dev/null
+       --blend $blend --gate-persist $PERSIST --gate-hysteresis $HYST --gate-release $RELEASE "${eta[@]}" --seed $s --out $f > /dev/null
     show $f "seed $s $label BC+R $blend${tag:+ $tag}:"
   done
 }

@@ -471,8 +471,8 @@ def test_own_data_written_from_arrays_trains_and_recovers(runs, tiny_demos, tmp_
     assert np.isfinite(d["valid_nll"]) and d["o0"]["o0_images"] >= 1 and (den / "log_rho.png").stat().st_size > 0
 
 
-@pytest.mark.parametrize("persist, hysteresis", [(1, 0.0), (3, 0.0), (1, 1.0)])
-def test_score_matches_online_assessment(runs, tiny_demos, tmp_path, persist, hysteresis):
+@pytest.mark.parametrize("persist, hysteresis, release", [(1, 0.0, 1), (3, 0.0, 1), (1, 1.0, 1), (3, 0.0, 3)])
+def test_score_matches_online_assessment(runs, tiny_demos, tmp_path, persist, hysteresis, release):
     """`b2m score` (batched, offline) gives each step the log rho and rho_bar that Recovery.assess gives it online."""
     from b2m.data import open_dataset
     from b2m.recovery import GateConfig
@@ -481,17 +481,17 @@ def test_score_matches_online_assessment(runs, tiny_demos, tmp_path, persist, hy
     out = tmp_path / "score"
     assert main(["score", "--data", str(tiny_demos), "--encoder", str(enc), "--density", str(den),
                  "--out", str(out), "--plot-episodes", "2", "--gate-persist", str(persist),
-                 "--gate-hysteresis", str(hysteresis)]) == 0
+                 "--gate-hysteresis", str(hysteresis), "--gate-release", str(release)]) == 0
     scores = json.loads((out / "scores.json").read_text())
     assert (out / "log_rho.png").stat().st_size > 0 and scores["gate"]["persist"] == persist
-    assert scores["gate"]["hysteresis"] == hysteresis
-    rec = b2m.load_recovery(enc, den, gate=GateConfig(persist=persist, hysteresis=hysteresis))
+    assert scores["gate"]["hysteresis"] == hysteresis and scores["gate"]["release"] == release
+    rec = b2m.load_recovery(enc, den, gate=GateConfig(persist=persist, hysteresis=hysteresis, release=release))
     with open_dataset(tiny_demos) as ds:
         assert scores["episodes"] == len(ds.episodes) and scores["steps"] == ds.num_steps
         ep, row = ds.episode(ds.episodes[1]), scores["per_episode"][1]
     assert row["name"] == ep.name and len(row["log_rho"]) == len(row["rho_bar"]) == len(ep)
     rec.reset({"image": ep.image[0], "gripper": ep.gripper[0]})
-    for t in range(len(ep)):  # every step in order: the window and the hysteresis remember earlier steps
+    for t in range(len(ep)):  # every step in order: the window, the hysteresis and the release remember earlier steps
         online = rec.assess({"image": ep.image[t], "gripper": ep.gripper[t]})
         assert abs(online["log_rho"] - row["log_rho"][t]) < 1e-3
         assert abs(online["rho_bar"] - row["rho_bar"][t]) < 1e-3

@@ -281,6 +281,28 @@ def test_gate_hysteresis_hands_back_only_well_inside():
             GateConfig(**kwargs)
 
 
+def test_gate_release_keeps_recovery_through_a_single_reading_on_the_data():
+    calib = {"eps_log": 0.0}
+    lr = np.array([2.0, -1.0, -1.0, 1.0, -1.0, 1.0, 1.0, 1.0, -1.0])
+    plain = Gate(GateConfig(), calib)
+    assert (plain.over_episode(lr) < 0.5).tolist() == [False, True, True, False, True, False, False, False, True]
+    gate = Gate(GateConfig(release=3), calib)
+    # recovering from step 1; the lone reading on the data at step 3 does not end it; three in a row (5-7) do,
+    # and the gate then reads that step's log rho alone again, so step 8's dip hands over at once
+    rb = gate.over_episode(lr)
+    assert (rb < 0.5).tolist() == [False, True, True, True, True, True, True, False, True]
+    assert rb[3] == pytest.approx(gate(-1.0))  # it reads the window's lowest log rho while recovering
+    both = Gate(GateConfig(persist=2, release=3), calib)
+    # persist 2: step 1's dip alone is not enough, step 2's makes two in a row; then release 3 as above
+    assert (both.over_episode(lr) < 0.5).tolist() == [False, False, True, True, True, True, True, False, False]
+    nan = Gate(GateConfig(release=2), calib).over_episode(np.array([1.0, -1.0, 1.0, float("nan"), 1.0, 1.0]))
+    assert (nan < 0.5).tolist() == [False, True, True, True, True, False]  # a NaN in the window counts as off the data
+    for kwargs, msg in (({"release": 0}, "release must be a whole number of steps >= 1"),
+                        ({"release": 2, "mode": "density"}, "needs the log gate")):
+        with pytest.raises(ValueError, match=msg):
+            GateConfig(**kwargs)
+
+
 def test_tangent_blend_never_cancels_and_matches_the_ends():
     from b2m.recovery.policy import blend_translation
 

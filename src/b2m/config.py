@@ -535,6 +535,8 @@ class ScoreConfig:
     """The gate reads the highest log rho of the last this many steps (as `b2m eval --gate-persist`); 1: this step's."""
     gate_hysteresis: float = 0.0
     """Nats of hysteresis of the gate, as `b2m eval --gate-hysteresis`; 0: none."""
+    gate_release: int = 1
+    """Steps on the data in a row before recovery hands back, as `b2m eval --gate-release`; 1: this step's."""
     plot_episodes: int = 8
     """Episodes drawn in log_rho.png."""
 
@@ -545,6 +547,8 @@ class ScoreConfig:
             raise ValueError(f"--gate-persist must be >= 1 (steps), got {self.gate_persist}")
         if not self.gate_hysteresis >= 0:
             raise ValueError(f"--gate-hysteresis must be >= 0 (nats of log rho), got {self.gate_hysteresis}")
+        if self.gate_release < 1:
+            raise ValueError(f"--gate-release must be >= 1 (steps), got {self.gate_release}")
         if self.plot_episodes < 0:
             raise ValueError(f"--plot-episodes must be >= 0, got {self.plot_episodes}")
 
@@ -639,6 +643,10 @@ class EvalConfig:
     """Nats: once log rho falls below eps, recovery keeps the arm until log rho climbs above eps + this (b2m's
     variant, a Schmitt trigger; needs the log gate). 0: no memory, as the paper (1.5 measured no better, 3 lost the
     rescue: docs/results.md, "A hand-over with hysteresis")."""
+    gate_release: int = 1
+    """Steps: once recovery is in charge, BC gets the arm back only after log rho has been at or above eps this many
+    steps in a row, so that one reading on the data does not interrupt a recovery (b2m's variant; with
+    --gate-persist it debounces both edges of the hand-over; needs the log gate). 1: no memory, as the paper."""
     gripper_threshold: float | None = None
     """p(close) at which BC closes the gripper; default: calibrated when the policy was trained (0.5: the authors').
     Given alone, it is also the release threshold (one threshold, as in the authors' code)."""
@@ -690,6 +698,10 @@ class EvalConfig:
             raise ValueError(f"--gate-hysteresis must be >= 0 (nats of log rho), got {self.gate_hysteresis}")
         if self.gate_hysteresis > 0 and self.gate_mode != "log":
             raise ValueError("--gate-hysteresis is in nats of log rho: it needs --gate-mode log")
+        if self.gate_release < 1:
+            raise ValueError(f"--gate-release must be >= 1 (steps), got {self.gate_release}")
+        if self.gate_release > 1 and self.gate_mode != "log":
+            raise ValueError("--gate-release compares log rho with eps: it needs --gate-mode log")
 
 
 @dataclass(frozen=True)

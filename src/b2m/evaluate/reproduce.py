@@ -122,6 +122,7 @@ HASH_NEUTRAL: dict[tuple[str, str], Any] = {("TrainEncoderConfig", "augment_shif
                                              ("TrainPolicyConfig", "ema_decay"): 0.0,
                                              ("TrainPolicyConfig", "release_open_quantile"): 0.0,
                                              ("EvalConfig", "gate_hysteresis"): 0.0,
+                                             ("EvalConfig", "gate_release"): 1,
                                              ("EvalConfig", "action_noise"): 0.0,
                                              ("CollectDemosConfig", "inject_noise"): 0.0,
                                              ("EvalConfig", "perturbation.trigger"): "step",

@@ -87,7 +87,8 @@ def _make_agent(cfg: EvalConfig):
     return load_policy(cfg.policy, encoder=cfg.encoder, density=cfg.density,
                        recovery=RecoveryConfig(mode=cfg.recovery_mode, eta=cfg.eta),
                        gate=GateConfig(mode=cfg.gate_mode, eps=cfg.eps, tau=cfg.tau, blend=cfg.blend,
-                                       persist=cfg.gate_persist, hysteresis=cfg.gate_hysteresis),
+                                       persist=cfg.gate_persist, hysteresis=cfg.gate_hysteresis,
+                                       release=cfg.gate_release),
                        gripper_threshold=cfg.gripper_threshold, release_threshold=cfg.release_threshold)
 
 

@@ -26,7 +26,8 @@ def score(cfg: ScoreConfig) -> dict[str, Any]:
     if Path(cfg.out).is_file():
         raise ValueError(f"{cfg.out}: is a file; --out names the folder for scores.json and log_rho.png")
     rec = load_recovery(cfg.encoder, cfg.density, gate=GateConfig(eps=cfg.eps, tau=cfg.tau, persist=cfg.gate_persist,
-                                                                       hysteresis=cfg.gate_hysteresis))
+                                                                       hysteresis=cfg.gate_hysteresis,
+                                                                       release=cfg.gate_release))
     with open_dataset(cfg.data) as ds:
         if ds.image_shape[0] != rec.image_size:
             raise ValueError(f"{cfg.data}: {ds.image_shape[0]} px images, but {cfg.encoder} expects "
@@ -50,7 +51,7 @@ def score(cfg: ScoreConfig) -> dict[str, Any]:
                          "log_rho": [round(float(v), 4) for v in l], "rho_bar": [round(float(v), 4) for v in r]})
     summary = {"data": str(cfg.data), "encoder": str(cfg.encoder), "density": str(cfg.density),
                "gate": {"eps": rec.gate.eps, "tau": rec.gate.tau, "persist": rec.gate.persist,
-                        "hysteresis": rec.gate.hysteresis},
+                        "hysteresis": rec.gate.hysteresis, "release": rec.gate.release},
                "episodes": len(episodes), "steps": int(len(lr)),
                "ood_step_fraction": float((rb < 0.5).mean()),
                "episodes_with_ood_steps": sum(e["first_ood_step"] is not None for e in episodes)}

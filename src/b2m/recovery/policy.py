@@ -56,6 +56,11 @@ class GateConfig:
     """Nats (log gate only). Once log rho falls below eps, the gate reads eps + hysteresis as its offset until log
     rho climbs back above it, so that recovery hands the arm back well inside the demonstrations instead of at
     their edge (a Schmitt trigger; b2m's variant). 0: no memory, as in the paper and the authors' code."""
+    release: int = 1
+    """Log gate only. Once the gate's reading has fallen below eps (recovery in charge), it reads the lowest log
+    rho of the last ``release`` steps instead, so that a single reading back on the data does not hand the step
+    back to BC mid-recovery: BC gets it back once ``release`` readings in a row are at or above eps. With
+    ``persist`` this debounces both edges of the hand-over (b2m's variant). 1: no memory, as in the paper."""
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.hysteresis) and self.hysteresis >= 0):
@@ -64,6 +69,10 @@ class GateConfig:
             raise ValueError("gate hysteresis is in nats of log rho: it needs the log gate (mode 'log')")
         if not (isinstance(self.persist, int) and self.persist >= 1):
             raise ValueError(f"gate persist must be a whole number of steps >= 1, got {self.persist!r}")
+        if not (isinstance(self.release, int) and self.release >= 1):
+            raise ValueError(f"gate release must be a whole number of steps >= 1, got {self.release!r}")
+        if self.release > 1 and self.mode != "log":
+            raise ValueError("gate release compares log rho with eps: it needs the log gate (mode 'log')")
         if self.mode not in ("log", "density"):
             raise ValueError(f"gate mode must be 'log' or 'density', got {self.mode!r}")
         if self.blend not in ("linear", "tangent"):
@@ -78,6 +87,8 @@ class Gate:
     def __init__(self, cfg: GateConfig, calibration: dict[str, float] | None = None) -> None:
         calib = calibration or {}
         self.mode, self.blend, self.persist, self.hysteresis = cfg.mode, cfg.blend, cfg.persist, cfg.hysteresis
+        self.release = cfg.release
+        self.memory = max(self.persist, self.release)  # how many of the episode's last log rho the gate reads
         if cfg.mode == "log":
             self.eps = cfg.eps if cfg.eps is not None else _need(calib, "eps_log")
             self.tau = cfg.tau if cfg.tau is not None else 0.5
@@ -85,15 +96,20 @@ class Gate:
             self.eps = cfg.eps if cfg.eps is not None else -_need(calib, "eps_density")
             self.tau = cfg.tau if cfg.tau is not None else 0.5 * _need(calib, "eps_density")
 
-    def windowed(self, recent) -> float:
-        """The log rho the gate reads, from this episode's log rho so far (the last ``persist`` of them count).
+    def windowed(self, recent, recovering: bool = False) -> float:
+        """The log rho the gate reads, from this episode's log rho so far, given whether recovery is in charge.
 
-        The highest one; a NaN (a degenerate step) loses to any finite value, and is read only if all are NaN.
-        Before the episode has ``persist`` steps, the missing ones count as on the data (+inf), so that a dip in
-        the first steps must last ``persist`` steps too: the start pose is every demonstration's, so a dip there
-        is the density's error, not a drift.
+        Not recovering: the highest of the last ``persist``; a NaN (a degenerate step) loses to any finite value,
+        and is read only if all are NaN. Before the episode has ``persist`` steps, the missing ones count as on
+        the data (+inf), so that a dip in the first steps must last ``persist`` steps too: the start pose is every
+        demonstration's, so a dip there is the density's error, not a drift.
+        Recovering, with ``release`` > 1: the lowest of the last ``release`` (a NaN counts as off the data).
         """
-        recent = np.asarray(recent, float)[-self.persist:]
+        recent = np.asarray(recent, float)
+        if recovering and self.release > 1:
+            last = recent[-self.release:]
+            return -math.inf if np.isnan(last).any() else float(last.min())
+        recent = recent[-self.persist:]
         return math.inf if len(recent) < self.persist else float(np.fmax.reduce(recent))
 
     def over_episode(self, log_rho: np.ndarray) -> np.ndarray:
@@ -101,20 +117,19 @@ class Gate:
         lr = np.asarray(log_rho, float)
         out, recovering = [], False
         for t in range(len(lr)):
-            rho_bar, recovering = self.step(self.windowed(lr[:t + 1]), recovering)
+            rho_bar, recovering = self.step(self.windowed(lr[:t + 1], recovering), recovering)
             out.append(rho_bar)
         return np.array(out)
 
     def step(self, log_rho: float, recovering: bool) -> tuple[float, bool]:
-        """rho_bar at ``log_rho`` and whether the gate is now recovering, given whether it was (``hysteresis``).
+        """rho_bar at ``log_rho`` and whether the gate is now recovering, given whether it was (``hysteresis``,
+        ``release``).
 
-        Without hysteresis the state is always False and this is ``self(log_rho)``."""
-        if self.hysteresis == 0:
+        Without either the state is always False and this is ``self(log_rho)``."""
+        if self.hysteresis == 0 and self.release == 1:
             return self(log_rho), False
-        if recovering:
-            recovering = not log_rho >= self.eps + self.hysteresis  # a NaN keeps it recovering
-        else:
-            recovering = not log_rho >= self.eps
+        offset = self.hysteresis if recovering else 0.0
+        recovering = not log_rho >= self.eps + offset  # a NaN keeps it recovering, or starts it
         return self(log_rho, self.hysteresis if recovering else 0.0), recovering
 
     def __call__(self, log_rho: float, extra_offset: float = 0.0) -> float:
@@ -248,8 +263,8 @@ class Recovery:
         # act() scores one latent per step: build those mixtures once (0.1-0.2 ms a step otherwise)
         self._mix1 = {g: make_mixture(*p) for g, p in self._cache.items()}
         self._ever_closed = bool(ever_closed)  # for a 3-phase density: has this episode's gripper closed yet?
-        self._recent: deque[float] = deque(maxlen=self.gate.persist)  # this episode's last log rho, for the gate
-        self._recovering = False  # the gate's hysteresis state
+        self._recent: deque[float] = deque(maxlen=self.gate.memory)  # this episode's last log rho, for the gate
+        self._recovering = False  # the gate's state, for its hysteresis and release
 
     def require_reset(self) -> None:
         if self._cache is None:
@@ -285,7 +300,7 @@ class Recovery:
             z = self.encoder(x)[0]
         rec, log_rho, degenerate = self.recovery(self.density, mix, z)
         self._recent.append(log_rho)
-        rho_bar, self._recovering = self.gate.step(self.gate.windowed(self._recent), self._recovering)
+        rho_bar, self._recovering = self.gate.step(self.gate.windowed(self._recent, self._recovering), self._recovering)
         return {"log_rho": log_rho, "rho_bar": rho_bar, "z": z.numpy().copy(),
                 "recovery_action": rec, "zero_gradient": degenerate}
 
