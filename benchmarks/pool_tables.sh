@@ -7,7 +7,8 @@
 # always from <results>/evals/ (the tangent blend behind the waiting gate, which the reproduction does not run: blend/).
 # Prints one line per cell and method (BC, BC+R linear, tangent, persist 3): successes, rate, 95% Wilson interval.
 # Where `PERSIST=3 SKIP_BC=1 BLENDS=tangent bash benchmarks/blend_variants.sh <results> SEEDS` ran, also the
-# tangent blend behind the waiting gate (both of b2m's variants at once).
+# tangent blend behind the waiting gate (both of b2m's variants at once); where `RELEASE=3 PERSIST=3 SKIP_BC=1
+# BLENDS="linear tangent" ...` ran, the waiting gate that also waits to hand back, with either blend.
 set -euo pipefail
 R=${1:-results}; shift || true
 SEEDS=(${*:-0 1 2}); E=$R/evals; B=$R/blend
@@ -24,8 +25,10 @@ for cell in nominal perturbed shifted-nominal shifted-perturbed push; do
   args+=(--group "$cell BC+R linear" $(files $cell linear BCpR))
   args+=(--group "$cell BC+R tangent" $(files $cell tangent BCpR-tangent))
   args+=(--group "$cell BC+R persist3" $(files $cell linear-p3 BCpR-persist))
-  if [ -e $B/s${SEEDS[0]}-$cell-tangent-p3.json ]; then
-    args+=(--group "$cell BC+R tangent persist3" $(files $cell tangent-p3 ""))
-  fi
+  for extra in "tangent-p3:tangent persist3" "linear-p3-r3:persist3 release3" "tangent-p3-r3:tangent persist3 release3"; do
+    if [ -e $B/s${SEEDS[0]}-$cell-${extra%%:*}.json ]; then
+      args+=(--group "$cell BC+R ${extra#*:}" $(files $cell ${extra%%:*} ""))
+    fi
+  done
 done
 .venv/bin/python benchmarks/pool_cells.py "${args[@]}"
