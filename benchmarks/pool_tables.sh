@@ -13,21 +13,21 @@ set -euo pipefail
 R=${1:-results}; shift || true
 SEEDS=(${*:-0 1 2}); E=$R/evals; B=$R/blend
 args=()
-files() {  # cell, suffix in blend/, suffix in evals/ (the reproduction's seed 0)
+files() {  # cell, its file stem in evals/, suffix in blend/, suffix in evals/ ("": not a reproduction row)
   local s
   for s in "${SEEDS[@]}"; do
-    if [ "$s" = 0 ] && [ -n "$3" ]; then echo "$E/$e0-$3.json"; else echo "$B/s$s-$1-$2.json"; fi
+    if [ "$s" = 0 ] && [ -n "$4" ]; then echo "$E/$2-$4.json"; else echo "$B/s$s-$1-$3.json"; fi
   done
 }
 for cell in nominal perturbed shifted-nominal shifted-perturbed push; do
   case $cell in push) e0=push-nominal;; *) e0=pick-and-drop-$cell;; esac
-  args+=(--group "$cell BC" $(files $cell bc BC))
-  args+=(--group "$cell BC+R linear" $(files $cell linear BCpR))
-  args+=(--group "$cell BC+R tangent" $(files $cell tangent BCpR-tangent))
-  args+=(--group "$cell BC+R persist3" $(files $cell linear-p3 BCpR-persist))
+  args+=(--group "$cell BC" $(files $cell $e0 bc BC))
+  args+=(--group "$cell BC+R linear" $(files $cell $e0 linear BCpR))
+  args+=(--group "$cell BC+R tangent" $(files $cell $e0 tangent BCpR-tangent))
+  args+=(--group "$cell BC+R persist3" $(files $cell $e0 linear-p3 BCpR-persist))
   for extra in "tangent-p3:tangent persist3" "linear-p3-r3:persist3 release3" "tangent-p3-r3:tangent persist3 release3"; do
     if [ -e $B/s${SEEDS[0]}-$cell-${extra%%:*}.json ]; then
-      args+=(--group "$cell BC+R ${extra#*:}" $(files $cell ${extra%%:*} ""))
+      args+=(--group "$cell BC+R ${extra#*:}" $(files $cell $e0 ${extra%%:*} ""))
     fi
   done
 done
