@@ -10,7 +10,7 @@ def test_reproduce_smoke_end_to_end(tmp_path):
     md = (out / "results.md").read_text()
     # Tables parse: every row of Table I has 7 cells, and every cell with a rate has an interval.
     rows = [line for line in md.splitlines() if line.startswith("| ") and "%" in line]
-    assert len(rows) >= 23  # 13 cells of the paper's tables + 5 of BC+R tangent + 5 of BC+R persist
+    assert len(rows) >= 28  # 13 cells of the paper's tables + 5 each of BC+R tangent, persist and debounced
     for line in rows:
         for cell in line.strip("|").split("|"):
             m = re.fullmatch(r"\s*(\d+)% \[(\d+), (\d+)\]\s*", cell)
@@ -18,7 +18,7 @@ def test_reproduce_smoke_end_to_end(tmp_path):
                 rate, lo, hi = map(int, m.groups())
                 assert lo <= rate <= hi
     res = json.loads((out / "results.json").read_text())
-    assert len(res["cells"]) == 23 and res["encoder"]["datasets"]
+    assert len(res["cells"]) == 28 and res["encoder"]["datasets"]
     # how much each density reads o_0, as its training measured it
     assert res["density_o0_gain_nats"] == {t: json.loads((out / "runs" / f"density-{t}" / "metrics.json").read_text())
                                            ["o0"]["o0_gain_nats_median"] for t in ("pick-and-drop", "push")}
@@ -30,12 +30,14 @@ def test_reproduce_smoke_end_to_end(tmp_path):
         assert dd["o0"]["o0_gain_nats_median"] == res["density_o0_gain_nats"][t]
         assert (out / "diagnostics" / f"density-{t}" / "diagnostics.json").stat().st_size > 0
     assert "OOD AUROC, 5-15 cm off" in md and "first-FC units that fire" in md
-    for row in ("BC+R tangent", "BC+R persist"):
+    for row in ("BC+R tangent", "BC+R persist", "BC+R debounced"):
         assert len([c for c in res["cells"] if c["method"] == row]) == 5 and row in md
     assert "paper's method" in md and "`b2m eval --gate-persist 3`" in md
     assert "too small to show the method's effect" in md.split("## Table I")[0]  # said before the tables
     persist = json.loads((out / "evals" / "pick-and-drop-perturbed-BCpR-persist.json").read_text())["config"]
     assert persist["gate_persist"] == 3 and persist["blend"] == "linear"
+    deb = json.loads((out / "evals" / "push-nominal-BCpR-debounced.json").read_text())["config"]
+    assert (deb["blend"], deb["gate_persist"], deb["gate_release"]) == ("tangent", 3, 3)
     for rel in res["figures"].values():
         assert (out / rel).stat().st_size > 0
     assert {"latent_map", "density_slice", "success_bars", "traces_perturbed", "log_rho_pick-and-drop",

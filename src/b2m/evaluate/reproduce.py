@@ -59,7 +59,7 @@ class Preset:
     blend: str = "linear"  # BC+R's blend, as in `b2m eval --blend`: the paper's, so that BC+R is the paper's method
     # More BC+R rows ("BC+R tangent", ...), the same BC, encoder and density with one of b2m's variants each
     # (EXTRA_ROWS), beside the paper's method.
-    extra_rows: tuple[str, ...] = ("tangent", "persist")
+    extra_rows: tuple[str, ...] = ("tangent", "persist", "debounced")
     # > 0: the BCs train on demonstrations collected with this std (m per axis) of noise injected into every step
     # (DART, `b2m collect demos --inject-noise`); the density, the encoder's diagnostics, the manifold and the
     # demonstrator row keep the clean demonstrations (docs/results.md: a density fitted to the noisy ones hurts).
@@ -77,6 +77,13 @@ EXTRA_ROWS: dict[str, tuple[dict[str, Any], str]] = {
     "persist": ({"blend": "linear", "gate_persist": 3},
                 "the paper's linear blend and a gate that acts only on a dip of log rho that lasts 3 steps (b2m's own, "
                 "not the paper's: `b2m eval --gate-persist 3`; see the README)"),
+    # Both of b2m's variants, with the gate debounced on both edges: the waiting gate alone hands back to BC on a
+    # single reading on the data and so cuts recoveries short (docs/results.md, "A gate that also waits to hand
+    # back"); the release keeps recovery in charge until 3 readings in a row are on the data.
+    "debounced": ({"blend": "tangent", "gate_persist": 3, "gate_release": 3},
+                  "the `tangent` blend and a gate debounced on both edges: recovery takes over after 3 readings "
+                  "of log rho below eps in a row and hands back after 3 at or above it in a row (b2m's own, not "
+                  "the paper's: `b2m eval --blend tangent --gate-persist 3 --gate-release 3`; see the README)"),
 }
 
 

@@ -158,10 +158,10 @@ def success_bars(rows: list[dict[str, Any]], path: Path) -> Path:
     rates = np.array([r["rate"] for r in rows]) * 100
     lo = rates - np.array([r["ci95"][0] for r in rows]) * 100  # wilson() is exact at 0/n and n/n, so never < 0
     hi = np.array([r["ci95"][1] for r in rows]) * 100 - rates
-    def kind(label: str) -> str:  # labels end with the method: BC, BC+R, BC+R <blend> or expert
+    def kind(label: str) -> str:  # labels end with the method: BC, BC+R, BC+R <variant> or expert
         return "BC" if label.endswith("BC") else "BC+R" if label.endswith("BC+R") else \
-            "BC+R, other blend" if "BC+R " in label else "demonstrator"
-    palette = {"BC": "tab:red", "BC+R": "tab:blue", "BC+R, other blend": "tab:purple", "demonstrator": "0.5"}
+            "BC+R, b2m's variants" if "BC+R " in label else "demonstrator"
+    palette = {"BC": "tab:red", "BC+R": "tab:blue", "BC+R, b2m's variants": "tab:purple", "demonstrator": "0.5"}
     kinds = [kind(r["label"]) for r in rows]
     ax.bar(x, rates, yerr=[lo, hi], capsize=3, color=[palette[k] for k in kinds])
     ax.legend(handles=[Patch(color=palette[k], label=k) for k in palette if k in kinds], fontsize=8, ncol=4,
