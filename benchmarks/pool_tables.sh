@@ -4,11 +4,13 @@
 # benchmarks/blend_variants.sh <results> 1 2` (<results>/blend/).
 #   bash benchmarks/pool_tables.sh [results] [SEEDS...]
 # Other seeds (e.g. `3 4`, disjoint from the tables') are read from <results>/blend/; seed 0, where it is asked for,
-# always from <results>/evals/ (the tangent blend behind the waiting gate, which the reproduction does not run: blend/).
-# Prints one line per cell and method (BC, BC+R linear, tangent, persist 3): successes, rate, 95% Wilson interval.
+# always from <results>/evals/ (rows the reproduction does not run: blend/).
+# Prints one line per cell and method (BC, BC+R linear, tangent, persist 3, and tangent persist 3 release 3, the
+# reproduction's `BC+R debounced`): successes, rate, 95% Wilson interval.
 # Where `PERSIST=3 SKIP_BC=1 BLENDS=tangent bash benchmarks/blend_variants.sh <results> SEEDS` ran, also the
 # tangent blend behind the waiting gate (both of b2m's variants at once); where `RELEASE=3 PERSIST=3 SKIP_BC=1
-# BLENDS="linear tangent" ...` ran, the waiting gate that also waits to hand back, with either blend.
+# BLENDS=linear ...` ran, the waiting gate that also waits to hand back with the paper's blend; where
+# `PERSIST=K RELEASE=R SKIP_BC=1 BLENDS=tangent ...` ran for the other (K, R) listed below, those too.
 set -euo pipefail
 R=${1:-results}; shift || true
 SEEDS=(${*:-0 1 2}); E=$R/evals; B=$R/blend
@@ -25,8 +27,12 @@ for cell in nominal perturbed shifted-nominal shifted-perturbed push; do
   args+=(--group "$cell BC+R linear" $(files $cell $e0 linear BCpR))
   args+=(--group "$cell BC+R tangent" $(files $cell $e0 tangent BCpR-tangent))
   args+=(--group "$cell BC+R persist3" $(files $cell $e0 linear-p3 BCpR-persist))
-  for extra in "tangent-p3:tangent persist3" "linear-p3-r3:persist3 release3" "tangent-p3-r3:tangent persist3 release3"; do
-    if [ -e $B/s${SEEDS[0]}-$cell-${extra%%:*}.json ]; then
+  args+=(--group "$cell BC+R tangent persist3 release3" $(files $cell $e0 tangent-p3-r3 BCpR-debounced))
+  for extra in "tangent-p3:tangent persist3" "linear-p3-r3:persist3 release3" \
+               "tangent-p3-r2:tangent persist3 release2" "tangent-p3-r5:tangent persist3 release5" \
+               "tangent-p3-r8:tangent persist3 release8" "tangent-p2-r3:tangent persist2 release3" \
+               "tangent-p5-r3:tangent persist5 release3"; do
+    if [ -e $B/s${SEEDS[-1]}-$cell-${extra%%:*}.json ]; then
       args+=(--group "$cell BC+R ${extra#*:}" $(files $cell $e0 ${extra%%:*} ""))
     fi
   done
