@@ -47,7 +47,11 @@ ROWS = {"bc": ("BC", "bc", "bc"), "linear": ("BCpR", "linear", "q0.02"),
         "tangent": ("BCpR-tangent", "tangent", None), "persist3": ("BCpR-persist", "linear-p3", None),
         "tangent-persist3": (None, "tangent-p3", None),  # both b2m variants: PERSIST=3 BLENDS=tangent blend_variants.sh
         # RELEASE=3 PERSIST=3 BLENDS="linear tangent" blend_variants.sh: the gate debounced on both edges
-        "persist3-release3": (None, "linear-p3-r3", None), "tangent-persist3-release3": (None, "tangent-p3-r3", None)}
+        "persist3-release3": (None, "linear-p3-r3", None),
+        "tangent-persist3-release3": ("BCpR-debounced", "tangent-p3-r3", None)}  # the reproduction's BC+R debounced
+# PERSIST=K RELEASE=R BLENDS=tangent blend_variants.sh: the other windows of the debounced gate (2026-12-24)
+ROWS |= {f"tangent-persist{k}-release{r}": (None, f"tangent-p{k}-r{r}", None)
+         for k, r in ((3, 2), (3, 5), (3, 8), (2, 3), (5, 3))}
 # row -> (folder under <results>, suffix) of explore_carry.sh's files; -sS: its encoder with training seed S
 # (ENC_SEED=S); default-sS: the control, the default D' with encoder seed S (P=0); -eq: its checkpoint picked on
 # the valid equivariance residual (SELECT=equivariance); -w200: its lr warmed up over 200 steps (WARMUP=200)
