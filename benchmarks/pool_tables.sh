@@ -27,14 +27,15 @@ for cell in nominal perturbed shifted-nominal shifted-perturbed push; do
   args+=(--group "$cell BC+R linear" $(files $cell $e0 linear BCpR))
   args+=(--group "$cell BC+R tangent" $(files $cell $e0 tangent BCpR-tangent))
   args+=(--group "$cell BC+R persist3" $(files $cell $e0 linear-p3 BCpR-persist))
-  args+=(--group "$cell BC+R tangent persist3 release3" $(files $cell $e0 tangent-p3-r3 BCpR-debounced))
-  for extra in "tangent-p3:tangent persist3" "linear-p3-r3:persist3 release3" \
-               "tangent-p3-r2:tangent persist3 release2" "tangent-p3-r5:tangent persist3 release5" \
-               "tangent-p3-r8:tangent persist3 release8" "tangent-p2-r3:tangent persist2 release3" \
-               "tangent-p5-r3:tangent persist5 release3"; do
-    if [ -e $B/s${SEEDS[-1]}-$cell-${extra%%:*}.json ]; then
-      args+=(--group "$cell BC+R ${extra#*:}" $(files $cell $e0 ${extra%%:*} ""))
-    fi
+  # rows that only some folders have: pooled where every seed's file exists (<blend suffix>:<evals suffix>:<label>)
+  for extra in "tangent-p3-r3:BCpR-debounced:tangent persist3 release3" "tangent-p3::tangent persist3" \
+               "linear-p3-r3::persist3 release3" "tangent-p3-r2::tangent persist3 release2" \
+               "tangent-p3-r5::tangent persist3 release5" "tangent-p3-r8::tangent persist3 release8" \
+               "tangent-p2-r3::tangent persist2 release3" "tangent-p5-r3::tangent persist5 release3"; do
+    IFS=: read -r suffix esuffix label <<< "$extra"
+    fs=($(files $cell $e0 $suffix "$esuffix")); have=1
+    for f in "${fs[@]}"; do [ -e "$f" ] || have=; done
+    if [ -n "$have" ]; then args+=(--group "$cell BC+R $label" "${fs[@]}"); fi
   done
 done
 .venv/bin/python benchmarks/pool_cells.py "${args[@]}"
