@@ -9,13 +9,17 @@
 # BC+R cells and push nominal on the given evaluation seeds (default 3 4; 100 episodes each; JSONs in
 # <results>/density-hidden/), then runs `b2m diagnose density` (100 probes) on both densities, into
 # benchmarks/results/density-hidden/density-<task>-dS-hH.json. The H = 16 rows to compare with are those of
-# `benchmarks/density_warmup.sh` (warmup 0). Stages whose output exists are reused.
+# `benchmarks/density_warmup.sh` (warmup 0). Stages whose output exists are reused. PERSIST=K and RELEASE=R pass
+# `--gate-persist K --gate-release R` (names end in -pK-rR), e.g. the tables' `BC+R debounced` on density seed 0:
+#   DSEEDS=0 BLEND=tangent PERSIST=3 RELEASE=3 bash benchmarks/density_hidden.sh results 64 0 1 2
 set -euo pipefail
 R=${1:-results}; H=${2:-64}; shift 2 || shift $#
 SEEDS=${*:-3 4}
 DSEEDS=${DSEEDS:-0 1 2}
 BLEND=${BLEND:-linear}
-TAG=$( [ $BLEND = linear ] || echo -$BLEND )
+PERSIST=${PERSIST:-1}; RELEASE=${RELEASE:-1}
+TAG=$( [ $BLEND = linear ] || echo -$BLEND )$( [ "$PERSIST$RELEASE" = 11 ] || echo -p$PERSIST-r$RELEASE )
+GATE=(--gate-persist $PERSIST --gate-release $RELEASE)
 export MUJOCO_GL=egl
 B=.venv/bin/b2m; RUNS=$R/runs; OUT=$R/density-hidden; DIAG=benchmarks/results/density-hidden
 mkdir -p $OUT $DIAG
@@ -29,14 +33,14 @@ for d in $DSEEDS; do
       for pol in bc-pick-and-drop bc-pick-and-drop-shift1; do
         f=$OUT/s$s-$pol-$c-d$d-h$H$TAG.json
         [ -f $f ] || $B eval --task pick-and-drop --condition $c --policy $RUNS/$pol --encoder $RUNS/encoder \
-            --density $RUNS/density-pick-and-drop-d$d-h$H --blend $BLEND --seed $s --out $f > /dev/null
-        show $f "seed $s $pol $c BC+R $BLEND, density seed $d, hidden $H:"
+            --density $RUNS/density-pick-and-drop-d$d-h$H --blend $BLEND "${GATE[@]}" --seed $s --out $f > /dev/null
+        show $f "seed $s $pol $c BC+R $BLEND${TAG#-$BLEND}, density seed $d, hidden $H:"
       done
     done
     f=$OUT/s$s-bc-push-nominal-d$d-h$H$TAG.json
     [ -f $f ] || $B eval --task push --condition nominal --policy $RUNS/bc-push --encoder $RUNS/encoder \
-        --density $RUNS/density-push-d$d-h$H --blend $BLEND --seed $s --out $f > /dev/null
-    show $f "seed $s bc-push nominal BC+R $BLEND, density seed $d, hidden $H:"
+        --density $RUNS/density-push-d$d-h$H --blend $BLEND "${GATE[@]}" --seed $s --out $f > /dev/null
+    show $f "seed $s bc-push nominal BC+R $BLEND${TAG#-$BLEND}, density seed $d, hidden $H:"
   done
   for task in pick-and-drop push; do
     j=$DIAG/density-$task-d$d-h$H.json

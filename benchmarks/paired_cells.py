@@ -62,7 +62,8 @@ CARRY_ROWS = {f"{d}{s}{r}": (f"explore-{d}{s}", suffix)
 CARRY_ROWS |= {f"density-d{d}-w{w}{r}": ("density-warmup", f"-d{d}-w{w}{r}")
                for d in (0, 1, 2) for w in (0, 200) for r in ("", "-tangent")}
 # density-dD-hH: benchmarks/density_hidden.sh's (training seed D, H units in the FC after the o_0 trunk)
-CARRY_ROWS |= {f"density-d{d}-h64{r}": ("density-hidden", f"-d{d}-h64{r}") for d in range(5) for r in ("", "-tangent")}
+CARRY_ROWS |= {f"density-d{d}-h64{r}": ("density-hidden", f"-d{d}-h64{r}") for d in range(5)
+               for r in ("", "-tangent", "-tangent-p3-r3")}  # -tangent-p3-r3: BLEND=tangent PERSIST=3 RELEASE=3
 GROUPS = ("both", "only A", "only B", "neither")
 
 
