@@ -18,7 +18,8 @@ SEEDS=${*:-3 4}
 DSEEDS=${DSEEDS:-0 1 2}
 BLEND=${BLEND:-linear}
 PERSIST=${PERSIST:-1}; RELEASE=${RELEASE:-1}
-TAG=$( [ $BLEND = linear ] || echo -$BLEND )$( [ "$PERSIST$RELEASE" = 11 ] || echo -p$PERSIST-r$RELEASE )
+GTAG=$( [ "$PERSIST$RELEASE" = 11 ] || echo -p$PERSIST-r$RELEASE )
+TAG=$( [ $BLEND = linear ] || echo -$BLEND )$GTAG
 GATE=(--gate-persist $PERSIST --gate-release $RELEASE)
 export MUJOCO_GL=egl
 B=.venv/bin/b2m; RUNS=$R/runs; OUT=$R/density-hidden; DIAG=benchmarks/results/density-hidden
@@ -34,13 +35,13 @@ for d in $DSEEDS; do
         f=$OUT/s$s-$pol-$c-d$d-h$H$TAG.json
         [ -f $f ] || $B eval --task pick-and-drop --condition $c --policy $RUNS/$pol --encoder $RUNS/encoder \
             --density $RUNS/density-pick-and-drop-d$d-h$H --blend $BLEND "${GATE[@]}" --seed $s --out $f > /dev/null
-        show $f "seed $s $pol $c BC+R $BLEND${TAG#-$BLEND}, density seed $d, hidden $H:"
+        show $f "seed $s $pol $c BC+R $BLEND$GTAG, density seed $d, hidden $H:"
       done
     done
     f=$OUT/s$s-bc-push-nominal-d$d-h$H$TAG.json
     [ -f $f ] || $B eval --task push --condition nominal --policy $RUNS/bc-push --encoder $RUNS/encoder \
         --density $RUNS/density-push-d$d-h$H --blend $BLEND "${GATE[@]}" --seed $s --out $f > /dev/null
-    show $f "seed $s bc-push nominal BC+R $BLEND${TAG#-$BLEND}, density seed $d, hidden $H:"
+    show $f "seed $s bc-push nominal BC+R $BLEND$GTAG, density seed $d, hidden $H:"
   done
   for task in pick-and-drop push; do
     j=$DIAG/density-$task-d$d-h$H.json
