@@ -1,0 +1,65 @@
+"""One BC+R row over several density training seeds: each seed's five cells, their mean, and issue 4's targets.
+
+    python benchmarks/density_seed_cells.py --results results --seeds 3 4 \
+        --rows density-d{0,1,2,3,4}-h64-tangent-p3-r3 --out benchmarks/results/density-seed-cells-h64-debounced-s3-4.json
+
+Each of ``--rows`` is a row of `benchmarks/paired_cells.py`, one per density training seed: above, the files of
+`benchmarks/density_hidden.sh` with ``BLEND=tangent PERSIST=3 RELEASE=3`` (the tables' `BC+R debounced`) on
+the 64-unit densities; for the paper's 16 units, density seed 0 is the reproduction's own density, whose row is
+``tangent-persist3-release3``. Each cell is pooled over the evaluation ``--seeds`` and paired, episode by
+episode, with ``--against`` (BC alone by default; McNemar p). The mean over the rows weighs each alike
+(every cell has the same episodes). Why: one density seed can be lucky (seed 0 of the 64-unit densities was);
+a configuration earns a place in the README only if it holds over the seeds a user could draw.
+Targets, issue 4's: perturbed and shifted + perturbed at least 20 points above BC, nominal within 10 of the
+demonstrator (100% on every seed measured, so >= 90), push at or above BC. Prints a markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from b2m.models.checkpoint import write_json
+from paired_cells import CELLS, pair_cell
+
+
+def meets(cell: str, rate: float, bc: float) -> bool:
+    return {"nominal": rate >= 90.0, "perturbed": rate >= bc + 20, "shifted-perturbed": rate >= bc + 20,
+            "push": rate >= bc, "shifted-nominal": True}[cell]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--results", type=Path, default=Path("results"))
+    ap.add_argument("--seeds", type=int, nargs="+", default=[3, 4], help="evaluation seeds (100 episodes each)")
+    ap.add_argument("--rows", nargs="+", required=True, help="paired_cells.py's rows, one per density seed")
+    ap.add_argument("--against", default="bc", help="the paired reference row of paired_cells.py")
+    ap.add_argument("--out", type=Path, required=True)
+    a = ap.parse_args()
+    rows = {d: {c: pair_cell(a.results, a.seeds, c, d, a.against) for c in CELLS} for d in a.rows}
+    ref = {c: 100 * rows[a.rows[0]][c]["rate_A"]["rate"] for c in CELLS}  # the same episodes for every row
+    print(f"evaluation seeds {a.seeds}: % (paired against {a.against}: points, McNemar p)")
+    print("| row | " + " | ".join(CELLS) + " | sum | targets met |")
+    print("|" + "---|" * (len(CELLS) + 3))
+    print(f"| {a.against} | " + " | ".join(f"{ref[c]:.1f}" for c in CELLS) + f" | {sum(ref.values()):.1f} | |")
+    bc = ref if a.against == "bc" else None
+    for d, cells in rows.items():
+        r = {c: 100 * cells[c]["rate_B"]["rate"] for c in CELLS}
+        met = [c for c in CELLS if c != "shifted-nominal" and bc is not None and meets(c, r[c], bc[c])]
+        print(f"| {d} | " + " | ".join(f"{r[c]:.1f} ({r[c] - ref[c]:+.1f}, p {cells[c]['mcnemar_p']:.2g})" for c in CELLS)
+              + f" | {sum(r.values()):.1f} | {len(met) if bc else '-'} |")
+    mean = {c: float(np.mean([100 * rows[d][c]["rate_B"]["rate"] for d in a.rows])) for c in CELLS}
+    low = {c: float(np.min([100 * rows[d][c]["rate_B"]["rate"] for d in a.rows])) for c in CELLS}
+    met = [c for c in CELLS if c != "shifted-nominal" and bc is not None and meets(c, mean[c], bc[c])]
+    print(f"| mean of {len(a.rows)} | " + " | ".join(f"{mean[c]:.1f} ({mean[c] - ref[c]:+.1f})" for c in CELLS)
+          + f" | {sum(mean.values()):.1f} | {len(met) if bc else '-'} |")
+    print("| lowest row | " + " | ".join(f"{low[c]:.1f}" for c in CELLS) + " | | |")
+    write_json(a.out, {"seeds": a.seeds, "against": a.against,
+                       "reference": ref, "mean": mean, "lowest": low, "targets_met_by_mean": met,
+                       "rows": {d: cells for d, cells in rows.items()}})
+
+
+if __name__ == "__main__":
+    main()
