@@ -7,11 +7,13 @@ Each of ``--rows`` is a row of `benchmarks/paired_cells.py`, one per density tra
 `benchmarks/density_hidden.sh` with ``BLEND=tangent PERSIST=3 RELEASE=3`` (the tables' `BC+R debounced`) on
 the 64-unit densities; for the paper's 16 units, density seed 0 is the reproduction's own density, whose row is
 ``tangent-persist3-release3``. Each cell is pooled over the evaluation ``--seeds`` and paired, episode by
-episode, with ``--against`` (BC alone by default; McNemar p). The mean over the rows weighs each alike
-(every cell has the same episodes). Why: one density seed can be lucky (seed 0 of the 64-unit densities was);
+episode, with ``--against`` (BC alone by default; McNemar p): one reference row for all, or one per row (for
+example the same density seed at another width; then the reference line shows the mean of the references and
+the mean line the mean of the paired differences). The mean over the rows weighs each alike (every cell has the
+same episodes). Why: one density seed can be lucky (seed 0 of the 64-unit densities was);
 a configuration earns a place in the README only if it holds over the seeds a user could draw.
 Targets, issue 4's: perturbed and shifted + perturbed at least 20 points above BC, nominal within 10 of the
-demonstrator (100% on every seed measured, so >= 90), push at or above BC. Prints a markdown table.
+demonstrator (100% on evaluation seed 0, the only seed it ran on; so >= 90), push at or above BC. Prints a markdown table.
 """
 
 from __future__ import annotations
@@ -35,20 +37,24 @@ def main() -> None:
     ap.add_argument("--results", type=Path, default=Path("results"))
     ap.add_argument("--seeds", type=int, nargs="+", default=[3, 4], help="evaluation seeds (100 episodes each)")
     ap.add_argument("--rows", nargs="+", required=True, help="paired_cells.py's rows, one per density seed")
-    ap.add_argument("--against", default="bc", help="the paired reference row of paired_cells.py")
+    ap.add_argument("--against", nargs="+", default=["bc"], help="paired_cells.py's reference row: one, or one per row")
     ap.add_argument("--out", type=Path, required=True)
     a = ap.parse_args()
-    rows = {d: {c: pair_cell(a.results, a.seeds, c, d, a.against) for c in CELLS} for d in a.rows}
-    ref = {c: 100 * rows[a.rows[0]][c]["rate_A"]["rate"] for c in CELLS}  # the same episodes for every row
-    print(f"evaluation seeds {a.seeds}: % (paired against {a.against}: points, McNemar p)")
+    if len(a.against) not in (1, len(a.rows)):
+        raise SystemExit(f"--against takes one row or one per row ({len(a.rows)}); got {len(a.against)}")
+    against = dict(zip(a.rows, a.against * len(a.rows) if len(a.against) == 1 else a.against))
+    rows = {d: {c: pair_cell(a.results, a.seeds, c, d, against[d]) for c in CELLS} for d in a.rows}
+    refs = {d: {c: 100 * rows[d][c]["rate_A"]["rate"] for c in CELLS} for d in a.rows}
+    ref = {c: float(np.mean([refs[d][c] for d in a.rows])) for c in CELLS}  # one row: the same episodes for all
+    print(f"evaluation seeds {a.seeds}: % (paired against {' '.join(a.against)}: points, McNemar p)")
     print("| row | " + " | ".join(CELLS) + " | sum | targets met |")
     print("|" + "---|" * (len(CELLS) + 3))
-    print(f"| {a.against} | " + " | ".join(f"{ref[c]:.1f}" for c in CELLS) + f" | {sum(ref.values()):.1f} | |")
-    bc = ref if a.against == "bc" else None
+    print(f"| {' / '.join(a.against)} | " + " | ".join(f"{ref[c]:.1f}" for c in CELLS) + f" | {sum(ref.values()):.1f} | |")
+    bc = ref if a.against == ["bc"] else None
     for d, cells in rows.items():
         r = {c: 100 * cells[c]["rate_B"]["rate"] for c in CELLS}
         met = [c for c in CELLS if c != "shifted-nominal" and bc is not None and meets(c, r[c], bc[c])]
-        print(f"| {d} | " + " | ".join(f"{r[c]:.1f} ({r[c] - ref[c]:+.1f}, p {cells[c]['mcnemar_p']:.2g})" for c in CELLS)
+        print(f"| {d} | " + " | ".join(f"{r[c]:.1f} ({r[c] - refs[d][c]:+.1f}, p {cells[c]['mcnemar_p']:.2g})" for c in CELLS)
               + f" | {sum(r.values()):.1f} | {len(met) if bc else '-'} |")
     mean = {c: float(np.mean([100 * rows[d][c]["rate_B"]["rate"] for d in a.rows])) for c in CELLS}
     low = {c: float(np.min([100 * rows[d][c]["rate_B"]["rate"] for d in a.rows])) for c in CELLS}
@@ -56,7 +62,7 @@ def main() -> None:
     print(f"| mean of {len(a.rows)} | " + " | ".join(f"{mean[c]:.1f} ({mean[c] - ref[c]:+.1f})" for c in CELLS)
           + f" | {sum(mean.values()):.1f} | {len(met) if bc else '-'} |")
     print("| lowest row | " + " | ".join(f"{low[c]:.1f}" for c in CELLS) + " | | |")
-    write_json(a.out, {"seeds": a.seeds, "against": a.against,
+    write_json(a.out, {"seeds": a.seeds, "against": against,
                        "reference": ref, "mean": mean, "lowest": low, "targets_met_by_mean": met,
                        "rows": {d: cells for d, cells in rows.items()}})
 
