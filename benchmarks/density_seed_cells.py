@@ -49,7 +49,8 @@ def main() -> None:
     print(f"evaluation seeds {a.seeds}: % (paired against {' '.join(a.against)}: points, McNemar p)")
     print("| row | " + " | ".join(CELLS) + " | sum | targets met |")
     print("|" + "---|" * (len(CELLS) + 3))
-    print(f"| {' / '.join(a.against)} | " + " | ".join(f"{ref[c]:.1f}" for c in CELLS) + f" | {sum(ref.values()):.1f} | |")
+    label = a.against[0] if len(a.against) == 1 else f"mean of the {len(a.against)} references"
+    print(f"| {label} | " + " | ".join(f"{ref[c]:.1f}" for c in CELLS) + f" | {sum(ref.values()):.1f} | |")
     bc = ref if a.against == ["bc"] else None
     for d, cells in rows.items():
         r = {c: 100 * cells[c]["rate_B"]["rate"] for c in CELLS}
