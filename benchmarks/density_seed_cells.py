@@ -1,7 +1,7 @@
 """One BC+R row over several density training seeds: each seed's five cells, their mean, and issue 4's targets.
 
     python benchmarks/density_seed_cells.py --results results --seeds 3 4 \
-        --rows density-d{0,1,2,3,4}-h64-tangent-p3-r3 --out benchmarks/results/density-seed-cells-h64-debounced-s3-4.json
+        --rows density-d{0,1,2,3,4}-h64-tangent-p3-r3 --out benchmarks/results/density-seed-cells-h64-debounced-vs-bc-amd-avx2-s3-4.json
 
 Each of ``--rows`` is a row of `benchmarks/paired_cells.py`, one per density training seed: above, the files of
 `benchmarks/density_hidden.sh` with ``BLEND=tangent PERSIST=3 RELEASE=3`` (the tables' `BC+R debounced`) on
@@ -10,7 +10,7 @@ the 64-unit densities; for the paper's 16 units, density seed 0 is the reproduct
 episode, with ``--against`` (BC alone by default; McNemar p): one reference row for all, or one per row (for
 example the same density seed at another width; then the reference line shows the mean of the references and
 the mean line the mean of the paired differences). The mean over the rows weighs each alike (every cell has the
-same episodes). Why: one density seed can be lucky (seed 0 of the 64-unit densities was);
+same episodes). Why: one density seed can be lucky (with the paper's gate, seed 0 of the 64-unit densities was);
 a configuration earns a place in the README only if it holds over the seeds a user could draw.
 Targets, issue 4's: perturbed and shifted + perturbed at least 20 points above BC, nominal within 10 of the
 demonstrator (100% on evaluation seed 0, the only seed it ran on; so >= 90), push at or above BC. Prints a markdown table.
@@ -27,9 +27,14 @@ from b2m.models.checkpoint import write_json
 from paired_cells import CELLS, pair_cell
 
 
-def meets(cell: str, rate: float, bc: float) -> bool:
-    return {"nominal": rate >= 90.0, "perturbed": rate >= bc + 20, "shifted-perturbed": rate >= bc + 20,
-            "push": rate >= bc, "shifted-nominal": True}[cell]
+# issue 4's method targets: cell -> test of (BC+R's rate, BC's rate), in %; shifted nominal has none
+TARGETS = {"nominal": lambda r, bc: r >= 90.0, "perturbed": lambda r, bc: r >= bc + 20,
+           "shifted-perturbed": lambda r, bc: r >= bc + 20, "push": lambda r, bc: r >= bc}
+
+
+def targets_met(rates: dict[str, float], bc: dict[str, float] | None) -> str:
+    """How many targets the rates meet, or '-' when the reference row is not BC alone."""
+    return "-" if bc is None else str(sum(test(rates[c], bc[c]) for c, test in TARGETS.items()))
 
 
 def main() -> None:
@@ -54,17 +59,15 @@ def main() -> None:
     bc = ref if a.against == ["bc"] else None
     for d, cells in rows.items():
         r = {c: 100 * cells[c]["rate_B"]["rate"] for c in CELLS}
-        met = [c for c in CELLS if c != "shifted-nominal" and bc is not None and meets(c, r[c], bc[c])]
         print(f"| {d} | " + " | ".join(f"{r[c]:.1f} ({r[c] - refs[d][c]:+.1f}, p {cells[c]['mcnemar_p']:.2g})" for c in CELLS)
-              + f" | {sum(r.values()):.1f} | {len(met) if bc else '-'} |")
+              + f" | {sum(r.values()):.1f} | {targets_met(r, bc)} |")
     mean = {c: float(np.mean([100 * rows[d][c]["rate_B"]["rate"] for d in a.rows])) for c in CELLS}
     low = {c: float(np.min([100 * rows[d][c]["rate_B"]["rate"] for d in a.rows])) for c in CELLS}
-    met = [c for c in CELLS if c != "shifted-nominal" and bc is not None and meets(c, mean[c], bc[c])]
     print(f"| mean of {len(a.rows)} | " + " | ".join(f"{mean[c]:.1f} ({mean[c] - ref[c]:+.1f})" for c in CELLS)
-          + f" | {sum(mean.values()):.1f} | {len(met) if bc else '-'} |")
+          + f" | {sum(mean.values()):.1f} | {targets_met(mean, bc)} |")
     print("| lowest row | " + " | ".join(f"{low[c]:.1f}" for c in CELLS) + " | | |")
     write_json(a.out, {"seeds": a.seeds, "against": against,
-                       "reference": ref, "mean": mean, "lowest": low, "targets_met_by_mean": met,
+                       "reference": ref, "mean": mean, "lowest": low, "targets_met_by_mean": None if bc is None else [c for c, t in TARGETS.items() if t(mean[c], bc[c])],
                        "rows": {d: cells for d, cells in rows.items()}})
 
 
