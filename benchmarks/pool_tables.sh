@@ -25,10 +25,9 @@ for cell in nominal perturbed shifted-nominal shifted-perturbed push; do
   case $cell in push) e0=push-nominal;; *) e0=pick-and-drop-$cell;; esac
   args+=(--group "$cell BC" $(files $cell $e0 bc BC))
   args+=(--group "$cell BC+R linear" $(files $cell $e0 linear BCpR))
-  args+=(--group "$cell BC+R tangent" $(files $cell $e0 tangent BCpR-tangent))
-  args+=(--group "$cell BC+R persist3" $(files $cell $e0 linear-p3 BCpR-persist))
   # rows that only some folders have: pooled where every seed's file exists (<blend suffix>:<evals suffix>:<label>)
-  for extra in "tangent-p3-r3:BCpR-debounced:tangent persist3 release3" "tangent-p3::tangent persist3" \
+  for extra in "tangent:BCpR-tangent:tangent" "linear-p3:BCpR-persist:persist3" \
+               "tangent-p3-r3:BCpR-debounced:tangent persist3 release3" "tangent-p3::tangent persist3" \
                "linear-p3-r3::persist3 release3" "tangent-p3-r2::tangent persist3 release2" \
                "tangent-p3-r5::tangent persist3 release5" "tangent-p3-r8::tangent persist3 release8" \
                "tangent-p2-r3::tangent persist2 release3" "tangent-p5-r3::tangent persist5 release3"; do
