@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# The tables' rows on evaluation seeds that no choice ever saw: BC alone, the paper's method (`BC+R`), b2m's
-# `BC+R debounced` (tangent blend, --gate-persist 3 --gate-release 3) and the demonstrator, in every cell.
+# The tables' rows on evaluation seeds that no choice ever saw, in every cell: BC alone, the paper's method
+# (`BC+R`), b2m's `BC+R tangent`, `BC+R persist` (--gate-persist 3) and `BC+R debounced` (tangent blend,
+# --gate-persist 3 --gate-release 3), and the demonstrator.
 #   bash benchmarks/held_out_seeds.sh [results] [SEEDS...]        (default: results 7 8 9)
 # Why: b2m's gate windows and blend were compared on evaluation seeds 0-4 of the slower AMD's models, the tables'
 # included, and the eps quantile on seeds 3-6 of the Intel models; a row chosen on some seeds can look better on
@@ -24,6 +25,8 @@ if missing bc || missing linear; then BLENDS=linear bash benchmarks/blend_varian
 if missing tangent-p3-r3; then
   RELEASE=3 PERSIST=3 SKIP_BC=1 BLENDS=tangent bash benchmarks/blend_variants.sh $R $SEEDS
 fi
+if missing tangent; then SKIP_BC=1 BLENDS=tangent bash benchmarks/blend_variants.sh $R $SEEDS; fi
+if missing linear-p3; then PERSIST=3 SKIP_BC=1 BLENDS=linear bash benchmarks/blend_variants.sh $R $SEEDS; fi
 E=$R/held-out-expert; mkdir -p $E
 groups=()
 for c in nominal perturbed push; do
