@@ -6,7 +6,8 @@
 # Other seeds (e.g. `3 4`, disjoint from the tables') are read from <results>/blend/; seed 0, where it is asked for,
 # always from <results>/evals/ (rows the reproduction does not run: blend/).
 # Prints one line per cell and method (BC, BC+R linear, tangent, persist 3, and tangent persist 3 release 3, the
-# reproduction's `BC+R debounced`): successes, rate, 95% Wilson interval.
+# reproduction's `BC+R debounced`; every row but BC and linear only where each seed's file exists): successes,
+# rate, 95% Wilson interval.
 # Where `PERSIST=3 SKIP_BC=1 BLENDS=tangent bash benchmarks/blend_variants.sh <results> SEEDS` ran, also the
 # tangent blend behind the waiting gate (both of b2m's variants at once); where `RELEASE=3 PERSIST=3 SKIP_BC=1
 # BLENDS=linear ...` ran, the waiting gate that also waits to hand back with the paper's blend; where
