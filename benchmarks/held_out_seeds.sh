@@ -13,6 +13,9 @@
 set -euo pipefail
 R=${1:-results}; shift || true
 SEEDS=${*:-7 8 9}
+for s in $SEEDS; do  # 0-6 chose the rows (see above): on them this would not be a held-out test
+  [ "$s" -ge 7 ] || { echo "held_out_seeds.sh: evaluation seed $s was used to choose the tables' rows; pass seeds 7 and up" >&2; exit 2; }
+done
 export MUJOCO_GL=egl
 missing() {  # SUFFIX: true when some seed lacks a cell of that blend/ suffix (so blend_variants.sh must run)
   local s c
