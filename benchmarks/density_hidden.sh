@@ -12,6 +12,9 @@
 # `benchmarks/density_warmup.sh` (warmup 0). Stages whose output exists are reused. PERSIST=K and RELEASE=R pass
 # `--gate-persist K --gate-release R` (names end in -pK-rR), e.g. the tables' `BC+R debounced` on density seed 0:
 #   DSEEDS=0 BLEND=tangent PERSIST=3 RELEASE=3 bash benchmarks/density_hidden.sh results 64 0 1 2
+# DIAG=DIR puts the diagnose JSONs in DIR instead (another results folder's densities of the same names, e.g. those
+# of `b2m reproduce --seed 1 --out results-seed1`, would otherwise be skipped as already diagnosed):
+#   DIAG=benchmarks/results/density-hidden-seed1 DSEEDS=1 bash benchmarks/density_hidden.sh results-seed1 64 7 8 9
 set -euo pipefail
 R=${1:-results}; H=${2:-64}; shift 2 || shift $#
 SEEDS=${*:-3 4}
@@ -22,7 +25,7 @@ GTAG=$( [ "$PERSIST$RELEASE" = 11 ] || echo -p$PERSIST-r$RELEASE )
 TAG=$( [ $BLEND = linear ] || echo -$BLEND )$GTAG
 GATE=(--gate-persist $PERSIST --gate-release $RELEASE)
 export MUJOCO_GL=egl
-B=.venv/bin/b2m; RUNS=$R/runs; OUT=$R/density-hidden; DIAG=benchmarks/results/density-hidden
+B=.venv/bin/b2m; RUNS=$R/runs; OUT=$R/density-hidden; DIAG=${DIAG:-benchmarks/results/density-hidden}
 mkdir -p $OUT $DIAG
 source benchmarks/common.sh
 for d in $DSEEDS; do
