@@ -12,7 +12,7 @@ rows, the default calibration, for seeds that blend_variants.sh did not run) and
 ``default-sS`` rows: its control, the default D' with encoder training seed S; ``default-sS-eq``: the same with
 its checkpoint picked on the valid equivariance residual; ``-w200``: its lr warmed up over 200 steps) and of
 `benchmarks/density_warmup.sh` (``density-dD-wW[-tangent]``: the density trained with seed D and W warmup steps)
-and `benchmarks/density_hidden.sh` (``density-dD-h64[-tangent][-tangent-p3-r3]``; ``density-dD-h16-tangent-p3-r3``). All
+and `benchmarks/density_hidden.sh` (``density-dD-h64[-tangent][-p3-r1][-tangent-p3-r3]``; ``density-dD-h16-tangent-p3-r3``). All
 rows ran the same env seeds, so each episode pairs up. For each cell it splits the episodes four ways (both
 solved, only the reference row (``--against``, BC by default), only ``--row``, neither), gives the exact
 McNemar p of the split, and for each group the gate's lowest ``rho_bar`` in ``--row``'s episode: a group
@@ -61,9 +61,10 @@ CARRY_ROWS = {f"{d}{s}{r}": (f"explore-{d}{s}", suffix)
 # density-dD-wW: benchmarks/density_warmup.sh's densities (training seed D, W warmup steps) on the reproduction's encoder
 CARRY_ROWS |= {f"density-d{d}-w{w}{r}": ("density-warmup", f"-d{d}-w{w}{r}")
                for d in (0, 1, 2) for w in (0, 200) for r in ("", "-tangent")}
-# density-dD-hH: benchmarks/density_hidden.sh's (training seed D, H units in the FC after the o_0 trunk)
+# density-dD-hH: benchmarks/density_hidden.sh's (training seed D, H units in the FC after the o_0 trunk);
+# -p3-r1: PERSIST=3; -tangent-p3-r3: BLEND=tangent PERSIST=3 RELEASE=3
 CARRY_ROWS |= {f"density-d{d}-h64{r}": ("density-hidden", f"-d{d}-h64{r}") for d in range(5)
-               for r in ("", "-tangent", "-tangent-p3-r3")}  # -tangent-p3-r3: BLEND=tangent PERSIST=3 RELEASE=3
+               for r in ("", "-tangent", "-p3-r1", "-tangent-p3-r3")}
 # density-dD-h16-...: the paper's width through the same script, the control of the 64-unit rows
 CARRY_ROWS |= {f"density-d{d}-h16-tangent-p3-r3": ("density-hidden", f"-d{d}-h16-tangent-p3-r3") for d in range(5)}
 GROUPS = ("both", "only A", "only B", "neither")
