@@ -12,7 +12,8 @@ rows, the default calibration, for seeds that blend_variants.sh did not run) and
 ``default-sS`` rows: its control, the default D' with encoder training seed S; ``default-sS-eq``: the same with
 its checkpoint picked on the valid equivariance residual; ``-w200``: its lr warmed up over 200 steps) and of
 `benchmarks/density_warmup.sh` (``density-dD-wW[-tangent]``: the density trained with seed D and W warmup steps)
-and `benchmarks/density_hidden.sh` (``density-dD-h64[-tangent][-p3-r1][-tangent-p3-r3]``; ``density-dD-h16-tangent-p3-r3``). All
+and `benchmarks/density_hidden.sh` (``density-dD-h64[-tangent][-p3-r1][-tangent-p3-r3]``; ``density-dD-h16-tangent-p3-r3``)
+and `benchmarks/swap_recovery.sh` (``swap[-tangent-p3-r3]``: this folder's BCs, another folder's encoder and densities). All
 rows ran the same env seeds, so each episode pairs up. For each cell it splits the episodes four ways (both
 solved, only the reference row (``--against``, BC by default), only ``--row``, neither), gives the exact
 McNemar p of the split, and for each group the gate's lowest ``rho_bar`` in ``--row``'s episode: a group
@@ -67,6 +68,8 @@ CARRY_ROWS |= {f"density-d{d}-h64{r}": ("density-hidden", f"-d{d}-h64{r}") for d
                for r in ("", "-tangent", "-p3-r1", "-tangent-p3-r3")}
 # density-dD-h16-...: the paper's width through the same script, the control of the 64-unit rows
 CARRY_ROWS |= {f"density-d{d}-h16-tangent-p3-r3": ("density-hidden", f"-d{d}-h16-tangent-p3-r3") for d in range(5)}
+# swap[-tangent-p3-r3]: benchmarks/swap_recovery.sh's, this folder's BCs behind another folder's encoder and densities
+CARRY_ROWS |= {f"swap{r}": ("swap", r) for r in ("", "-tangent-p3-r3")}
 GROUPS = ("both", "only A", "only B", "neither")
 
 

@@ -23,6 +23,7 @@ for f in $A/runs/bc-pick-and-drop $A/runs/bc-pick-and-drop-shift1 $A/runs/bc-pus
 done
 BLEND=${BLEND:-linear}; PERSIST=${PERSIST:-1}; RELEASE=${RELEASE:-1}
 TAG=$( [ $BLEND = linear ] || echo -$BLEND )$( [ "$PERSIST$RELEASE" = 11 ] || echo -p$PERSIST-r$RELEASE )
+ROW=${TAG#-}; ROW=${ROW:-paper}  # for the printed lines
 export MUJOCO_GL=egl
 B=.venv/bin/b2m; OUT=$A/swap; mkdir -p $OUT
 source benchmarks/common.sh
@@ -34,13 +35,13 @@ for s in $SEEDS; do
       [ -f $f ] || $B eval --task pick-and-drop --condition $c --policy $A/runs/$pol --encoder $R/runs/encoder \
           --density $R/runs/density-pick-and-drop --blend $BLEND --gate-persist $PERSIST --gate-release $RELEASE \
           --seed $s --out $f > /dev/null
-      show $f "seed $s $pol ($A) $c BC+R${TAG:- (paper's)}, recovery of $R:"
+      show $f "seed $s $pol ($A) $c BC+R $ROW, recovery of $R:"
     done
   done
   f=$OUT/s$s-bc-push-nominal$TAG.json
   [ -f $f ] || $B eval --task push --condition nominal --policy $A/runs/bc-push --encoder $R/runs/encoder \
       --density $R/runs/density-push --blend $BLEND --gate-persist $PERSIST --gate-release $RELEASE \
       --seed $s --out $f > /dev/null
-  show $f "seed $s bc-push ($A) nominal BC+R${TAG:- (paper's)}, recovery of $R:"
+  show $f "seed $s bc-push ($A) nominal BC+R $ROW, recovery of $R:"
 done
 echo DONE
