@@ -5,6 +5,9 @@
 # is there, then evaluates it nominal and perturbed (the authors' protocol), 100 episodes per cell and evaluation
 # seed: BC alone, BC+R with the paper's linear blend, with `--blend tangent` and with `--gate-persist 3`. JSONs in
 # <results>/bc-seeds/; prints one line per cell, then every cell pooled over the evaluation seeds.
+# METHODS picks the rows (default "bc bcr-linear bcr-tangent bcr-persist3"); bcr-debounced is the tables'
+# `BC+R debounced` (--blend tangent --gate-persist 3 --gate-release 3), e.g. for a second model set:
+#   METHODS="bc bcr-linear bcr-debounced" bash benchmarks/bc_seed_cells.sh results-seed1 0 7 8 9
 set -euo pipefail
 R=${1:-results}; BC_SEED=${2:-1}; shift 2 || true
 SEEDS=${*:-0 1 2}
@@ -13,8 +16,12 @@ B=.venv/bin/b2m; RUNS=$R/runs; POL=$RUNS/bc-pick-and-drop-seed$BC_SEED; OUT=$R/b
 source benchmarks/common.sh
 [ -f $POL/model.safetensors ] || $B train policy --data $R/data/pick-and-drop.hdf5 --out $POL --seed $BC_SEED
 REC="--encoder $RUNS/encoder --density $RUNS/density-pick-and-drop"
-declare -A FLAGS=([bc]="" [bcr-linear]="$REC" [bcr-tangent]="$REC --blend tangent" [bcr-persist3]="$REC --gate-persist 3")
-METHODS="bc bcr-linear bcr-tangent bcr-persist3"
+declare -A FLAGS=([bc]="" [bcr-linear]="$REC" [bcr-tangent]="$REC --blend tangent" [bcr-persist3]="$REC --gate-persist 3"
+                 [bcr-debounced]="$REC --blend tangent --gate-persist 3 --gate-release 3")
+METHODS=${METHODS:-bc bcr-linear bcr-tangent bcr-persist3}
+for m in $METHODS; do
+  [ -n "${FLAGS[$m]+set}" ] || { echo "bc_seed_cells.sh: unknown method $m; known: ${!FLAGS[*]}" >&2; exit 2; }
+done
 for s in $SEEDS; do
   for c in nominal perturbed; do
     for m in $METHODS; do

@@ -68,8 +68,10 @@ CARRY_ROWS |= {f"density-d{d}-h64{r}": ("density-hidden", f"-d{d}-h64{r}") for d
                for r in ("", "-tangent", "-p3-r1", "-tangent-p3-r3")}
 # density-dD-h16-...: the paper's width through the same script, the control of the 64-unit rows
 CARRY_ROWS |= {f"density-d{d}-h16-tangent-p3-r3": ("density-hidden", f"-d{d}-h16-tangent-p3-r3") for d in range(5)}
-# swap[-tangent-p3-r3]: benchmarks/swap_recovery.sh's, this folder's BCs behind another folder's encoder and densities
-CARRY_ROWS |= {f"swap{r}": ("swap", r) for r in ("", "-tangent-p3-r3")}
+# swap[-dD-h16][-tangent-p3-r3]: benchmarks/swap_recovery.sh's, this folder's BCs behind another folder's encoder
+# and densities (-dD-h16: its densities of training seed D, DENSITY_SUFFIX=-dD-h16)
+CARRY_ROWS |= {f"swap{d}{r}": ("swap", f"{d}{r}") for d in ("", "-d0-h16", "-d1-h16", "-d2-h16")
+               for r in ("", "-tangent-p3-r3")}
 GROUPS = ("both", "only A", "only B", "neither")
 
 

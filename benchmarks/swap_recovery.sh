@@ -13,17 +13,21 @@
 #   python benchmarks/paired_cells.py --results results-seed1 --seeds 7 8 9 --row swap --against linear
 #   python benchmarks/paired_cells.py --results results-seed1 --seeds 7 8 9 --row swap-tangent-p3-r3 \
 #       --against tangent-persist3-release3
+# DENSITY_SUFFIX=-dD-hH takes RECOVERY_RESULTS's densities of another training seed D and width H instead
+# (density-<task>-dD-hH, from benchmarks/density_hidden.sh; names gain the suffix before the row's), e.g.
+#   DENSITY_SUFFIX=-d1-h16 BLEND=tangent PERSIST=3 RELEASE=3 bash benchmarks/swap_recovery.sh results-seed1 results
 set -euo pipefail
 [ $# -ge 2 ] || { echo "usage: swap_recovery.sh BC_RESULTS RECOVERY_RESULTS [SEEDS...]" >&2; exit 2; }
 A=$1; R=$2; shift 2
 SEEDS=${*:-7 8 9}
+DS=${DENSITY_SUFFIX:-}
 for f in $A/runs/bc-pick-and-drop $A/runs/bc-pick-and-drop-shift1 $A/runs/bc-push $R/runs/encoder \
-         $R/runs/density-pick-and-drop $R/runs/density-push; do
+         $R/runs/density-pick-and-drop$DS $R/runs/density-push$DS; do
   [ -f $f/model.safetensors ] || { echo "swap_recovery.sh: $f has no model.safetensors; run b2m reproduce first" >&2; exit 2; }
 done
 BLEND=${BLEND:-linear}; PERSIST=${PERSIST:-1}; RELEASE=${RELEASE:-1}
 TAG=$( [ $BLEND = linear ] || echo -$BLEND )$( [ "$PERSIST$RELEASE" = 11 ] || echo -p$PERSIST-r$RELEASE )
-ROW=${TAG#-}; ROW=${ROW:-paper}  # for the printed lines
+ROW=${TAG#-}; ROW=${ROW:-paper}${DS:+, density$DS}  # for the printed lines
 export MUJOCO_GL=egl
 B=.venv/bin/b2m; OUT=$A/swap; mkdir -p $OUT
 source benchmarks/common.sh
@@ -31,16 +35,16 @@ echo "BCs of $A, encoder and densities of $R" > $OUT/README.txt
 for s in $SEEDS; do
   for c in nominal perturbed; do
     for pol in bc-pick-and-drop bc-pick-and-drop-shift1; do
-      f=$OUT/s$s-$pol-$c$TAG.json
+      f=$OUT/s$s-$pol-$c$DS$TAG.json
       [ -f $f ] || $B eval --task pick-and-drop --condition $c --policy $A/runs/$pol --encoder $R/runs/encoder \
-          --density $R/runs/density-pick-and-drop --blend $BLEND --gate-persist $PERSIST --gate-release $RELEASE \
+          --density $R/runs/density-pick-and-drop$DS --blend $BLEND --gate-persist $PERSIST --gate-release $RELEASE \
           --seed $s --out $f > /dev/null
       show $f "seed $s $pol ($A) $c BC+R $ROW, recovery of $R:"
     done
   done
-  f=$OUT/s$s-bc-push-nominal$TAG.json
+  f=$OUT/s$s-bc-push-nominal$DS$TAG.json
   [ -f $f ] || $B eval --task push --condition nominal --policy $A/runs/bc-push --encoder $R/runs/encoder \
-      --density $R/runs/density-push --blend $BLEND --gate-persist $PERSIST --gate-release $RELEASE \
+      --density $R/runs/density-push$DS --blend $BLEND --gate-persist $PERSIST --gate-release $RELEASE \
       --seed $s --out $f > /dev/null
   show $f "seed $s bc-push ($A) nominal BC+R $ROW, recovery of $R:"
 done
