@@ -13,7 +13,8 @@ rows, the default calibration, for seeds that blend_variants.sh did not run) and
 its checkpoint picked on the valid equivariance residual; ``-w200``: its lr warmed up over 200 steps) and of
 `benchmarks/density_warmup.sh` (``density-dD-wW[-tangent]``: the density trained with seed D and W warmup steps)
 and `benchmarks/density_hidden.sh` (``density-dD-h64[-tangent][-p3-r1][-tangent-p3-r3]``; ``density-dD-h16-tangent-p3-r3``)
-and `benchmarks/swap_recovery.sh` (``swap[-tangent-p3-r3]``: this folder's BCs, another folder's encoder and densities). All
+and `benchmarks/swap_recovery.sh` (``swap[-dD-h16][-tangent-p3-r3]``: this folder's BCs, another folder's encoder and
+densities) and `benchmarks/bc_seed_cells.sh` (``bc-seedS[-linear | -debounced]``: a BC of training seed S). All
 rows ran the same env seeds, so each episode pairs up. For each cell it splits the episodes four ways (both
 solved, only the reference row (``--against``, BC by default), only ``--row``, neither), gives the exact
 McNemar p of the split, and for each group the gate's lowest ``rho_bar`` in ``--row``'s episode: a group
@@ -72,12 +73,21 @@ CARRY_ROWS |= {f"density-d{d}-h16-tangent-p3-r3": ("density-hidden", f"-d{d}-h16
 # and densities (-dD-h16: its densities of training seed D, DENSITY_SUFFIX=-dD-h16)
 CARRY_ROWS |= {f"swap{d}{r}": ("swap", f"{d}{r}") for d in ("", "-d0-h16", "-d1-h16", "-d2-h16")
                for r in ("", "-tangent-p3-r3")}
+# bcS-seed[-linear|-debounced]: benchmarks/bc_seed_cells.sh's pick-and-drop BC of training seed S (nominal and
+# perturbed only), alone and behind this folder's encoder and density
+BC_SEED_ROWS = {f"bc-seed{k}{r}": (k, m) for k in range(3)
+                for r, m in (("", "bc"), ("-linear", "bcr-linear"), ("-debounced", "bcr-debounced"))}
 GROUPS = ("both", "only A", "only B", "neither")
 
 
 def jsonl(results: Path, seed: int, cell: str, row: str) -> Path:
     """The JSONL of one row in one cell and evaluation seed: the first of its places that exists."""
     _, stem, _, carry_bc, condition = CELLS[cell]
+    if row in BC_SEED_ROWS:
+        if carry_bc != "bc-pick-and-drop":
+            raise SystemExit(f"row {row} has the nominal and perturbed cells only, not {cell}: pass --cells nominal perturbed")
+        k, m = BC_SEED_ROWS[row]
+        return results / "bc-seeds" / f"bc{k}-s{seed}-{condition}-{m}.jsonl"
     if row in CARRY_ROWS:
         folder, suffix = CARRY_ROWS[row]
         return results / folder / f"s{seed}-{carry_bc}-{condition}{suffix}.jsonl"
@@ -114,7 +124,7 @@ def pair_cell(results: Path, seeds: list[int], cell: str, row: str, against: str
         k = sum(len(groups[g]) for g in solved)
         out[f"rate_{side}"] = {"successes": k, "rate": k / out["episodes"], "ci95": list(wilson(k, out["episodes"]))}
     for g, eps in groups.items():
-        low = np.array([e["rho_bar_min"] for e in eps])
+        low = np.array([e["rho_bar_min"] for e in eps if "rho_bar_min" in e])  # BC alone has no gate
         out[g] = {"episodes": len(eps),
                   "gate_min_median": float(np.median(low)) if len(low) else None,
                   "gate_below_half": float((low < 0.5).mean()) if len(low) else None}
@@ -130,7 +140,7 @@ def table(cells: list[dict], row: str, seeds: list[int], against: str = "bc") ->
              "| cell | episodes | " + f"{a_name} % | {b_name} % | " + " | ".join(heads) +
              f" | {b_name} - {a_name} | McNemar p |", "|---" * 10 + "|"]
     for c in cells:
-        parts = [f"{c[g]['episodes']}" + ("" if c[g]["episodes"] == 0 else
+        parts = [f"{c[g]['episodes']}" + ("" if c[g]["gate_min_median"] is None else
                  f" ({c[g]['gate_min_median']:.2f}; {100 * c[g]['gate_below_half']:.0f}%)") for g in GROUPS]
         diff = 100 * (c["only B"]["episodes"] - c["only A"]["episodes"]) / c["episodes"]
         rates = [f"{100 * r['rate']:.1f} [{100 * r['ci95'][0]:.0f}, {100 * r['ci95'][1]:.0f}]"
@@ -143,7 +153,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--results", type=Path, default=Path("results"))
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    rows = sorted(ROWS) + sorted(CARRY_ROWS)
+    rows = sorted(ROWS) + sorted(CARRY_ROWS) + sorted(BC_SEED_ROWS)
     ap.add_argument("--row", choices=rows, default="linear")
     ap.add_argument("--against", choices=rows, default="bc", help="the reference row (A in the table)")
     ap.add_argument("--cells", nargs="+", choices=list(CELLS), default=list(CELLS))
