@@ -73,7 +73,7 @@ CARRY_ROWS |= {f"density-d{d}-h16-tangent-p3-r3": ("density-hidden", f"-d{d}-h16
 # and densities (-dD-h16: its densities of training seed D, DENSITY_SUFFIX=-dD-h16)
 CARRY_ROWS |= {f"swap{d}{r}": ("swap", f"{d}{r}") for d in ("", "-d0-h16", "-d1-h16", "-d2-h16")
                for r in ("", "-tangent-p3-r3")}
-# bcS-seed[-linear|-debounced]: benchmarks/bc_seed_cells.sh's pick-and-drop BC of training seed S (nominal and
+# bc-seedS[-linear|-debounced]: benchmarks/bc_seed_cells.sh's pick-and-drop BC of training seed S (nominal and
 # perturbed only), alone and behind this folder's encoder and density
 BC_SEED_ROWS = {f"bc-seed{k}{r}": (k, m) for k in range(3)
                 for r, m in (("", "bc"), ("-linear", "bcr-linear"), ("-debounced", "bcr-debounced"))}

@@ -88,14 +88,10 @@ def main() -> None:
     for label in ROWS:
         for i, held in enumerate(sets):
             other = str(sets[1 - i])
-            for change, a_key, b_key in (
-                    ("encoder and densities", (str(held), str(held), label), (str(held), other, label)),
-                    ("BCs", (str(held), str(held), label), (other, str(held), label))):
-                if change == "BCs":
-                    what = f"BCs {held} -> {other}, recovery of {held}"
-                else:
-                    what = f"recovery {held} -> {other}, BCs of {held}"
-                diffs = {c: paired(runs[a_key][c], runs[b_key][c], CELLS[c][2]) for c in CELLS}
+            own = (str(held), str(held), label)
+            for what, b_key in ((f"recovery {held} -> {other}, BCs of {held}", (str(held), other, label)),
+                                (f"BCs {held} -> {other}, recovery of {held}", (other, str(held), label))):
+                diffs = {c: paired(runs[own][c], runs[b_key][c], CELLS[c][2]) for c in CELLS}
                 total = sum(d for d, _ in diffs.values())
                 lines.append(f"| {what} | {label} | " + " | ".join(f"{d:+.1f} (p {p:.2g})" for d, p in diffs.values())
                              + f" | {total:+.1f} |")
