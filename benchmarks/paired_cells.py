@@ -12,9 +12,10 @@ rows, the default calibration, for seeds that blend_variants.sh did not run) and
 ``default-sS`` rows: its control, the default D' with encoder training seed S; ``default-sS-eq``: the same with
 its checkpoint picked on the valid equivariance residual; ``-w200``: its lr warmed up over 200 steps) and of
 `benchmarks/density_warmup.sh` (``density-dD-wW[-tangent]``: the density trained with seed D and W warmup steps)
-and `benchmarks/density_hidden.sh` (``density-dD-h64[-tangent][-p3-r1][-tangent-p3-r3]``; ``density-dD-h16-tangent-p3-r3``)
+and `benchmarks/density_hidden.sh` (``density-dD-h64[-tangent][-p3-r1][-tangent-p3-r3]``; ``density-dD-h16[-tangent-p3-r3]``)
 and `benchmarks/swap_recovery.sh` (``swap[-dD-h16][-tangent-p3-r3]``: this folder's BCs, another folder's encoder and
-densities) and `benchmarks/bc_seed_cells.sh` (``bc-seedS[-linear | -debounced]``: a BC of training seed S). All
+densities) and `benchmarks/bc_seed_cells.sh` (``bc-seedS[-linear | -debounced]``: a BC of training seed S) and
+`benchmarks/time_limit.sh` (``time-limit-tT[-tangent-p3-rR]``: perturbed cells with a T-step time limit). All
 rows ran the same env seeds, so each episode pairs up. For each cell it splits the episodes four ways (both
 solved, only the reference row (``--against``, BC by default), only ``--row``, neither), gives the exact
 McNemar p of the split, and for each group the gate's lowest ``rho_bar`` in ``--row``'s episode: a group
@@ -67,12 +68,16 @@ CARRY_ROWS |= {f"density-d{d}-w{w}{r}": ("density-warmup", f"-d{d}-w{w}{r}")
 # -p3-r1: PERSIST=3; -tangent-p3-r3: BLEND=tangent PERSIST=3 RELEASE=3
 CARRY_ROWS |= {f"density-d{d}-h64{r}": ("density-hidden", f"-d{d}-h64{r}") for d in range(5)
                for r in ("", "-tangent", "-p3-r1", "-tangent-p3-r3")}
-# density-dD-h16-...: the paper's width through the same script, the control of the 64-unit rows
-CARRY_ROWS |= {f"density-d{d}-h16-tangent-p3-r3": ("density-hidden", f"-d{d}-h16-tangent-p3-r3") for d in range(5)}
+# density-dD-h16[-tangent-p3-r3]: the paper's width through the same script, the control of the 64-unit rows
+CARRY_ROWS |= {f"density-d{d}-h16{r}": ("density-hidden", f"-d{d}-h16{r}") for d in range(5) for r in ("", "-tangent-p3-r3")}
 # swap[-dD-h16][-tangent-p3-r3]: benchmarks/swap_recovery.sh's, this folder's BCs behind another folder's encoder
 # and densities (-dD-h16: its densities of training seed D, DENSITY_SUFFIX=-dD-h16)
 CARRY_ROWS |= {f"swap{d}{r}": ("swap", f"{d}{r}") for d in ("", "-d0-h16", "-d1-h16", "-d2-h16")
                for r in ("", "-tangent-p3-r3")}
+# time-limit-tT[-tangent-p3-rR]: benchmarks/time_limit.sh's perturbed cells with a time limit of T steps (BC alone,
+# and the tangent blend behind persist 3 and release R)
+CARRY_ROWS |= {f"time-limit-t{t}{r}": ("time-limit", f"-t{t}{r}") for t in (120,)
+               for r in ("", "-tangent-p3-r3", "-tangent-p3-r5", "-tangent-p3-r8")}
 # bc-seedS[-linear|-debounced]: benchmarks/bc_seed_cells.sh's pick-and-drop BC of training seed S (nominal and
 # perturbed only), alone and behind this folder's encoder and density
 BC_SEED_ROWS = {f"bc-seed{k}{r}": (k, m) for k in range(3)
