@@ -8,6 +8,8 @@
     python benchmarks/failure_modes.py --results results --condition nominal --seed 0 --action-noise 0.01
     python benchmarks/failure_modes.py --results results --policy bc-pick-and-drop-shift1 --seed 3 \
         --encoder encoder-carry --density density-pick-and-drop-carry
+    python benchmarks/failure_modes.py --results results --policy bc-pick-and-drop-shift1 --seed 0 \
+        --blend tangent --gate-persist 3 --gate-release 8
 
 Same episodes, seeds and protocol as `b2m eval` (``--seed 1`` is disjoint from the tables' seed 0).
 Outcomes, first match wins:
@@ -63,6 +65,9 @@ def classify(rec: dict, steps: list[dict]) -> dict:
     out = {"episode": rec["episode"], "length": rec["length"], "grasp": rec["grasp_success"], "drop": rec["drop_success"]}
     closes = [s for s in steps if s["close"]]
     out["first_close_step"] = closes[0]["t"] if closes else None
+    if steps and steps[0]["rho_bar"] is not None:  # BC+R: how long recovery had the larger share, and where it closed
+        out["steps_rho_bar_below_half"] = sum(s["rho_bar"] < 0.5 for s in steps)
+        out["first_close_rho_bar"] = closes[0]["rho_bar"] if closes else None
     if rec["drop_success"]:
         out["outcome"] = "drop"
     elif rec["grasp_success"]:
@@ -125,6 +130,11 @@ def summarize(eps: list[dict]) -> dict:
     firsts = [e["first_close_step"] for e in eps if e["first_close_step"] is not None]
     if firsts:
         s["first_close_step_median"] = float(np.median(firsts))
+    below = [e["steps_rho_bar_below_half"] for e in eps if "steps_rho_bar_below_half" in e]
+    if below:
+        s["steps_rho_bar_below_half_mean"] = float(np.mean(below))
+        s["first_close_rho_bar_below_half"] = sum(e["first_close_rho_bar"] is not None and e["first_close_rho_bar"] < 0.5
+                                                  for e in eps if "first_close_rho_bar" in e)
     if stalled:
         s["stalled_rho_bar_last_median"] = float(np.median([e["rho_bar_last_mean"] for e in stalled]))
         s["stalled_bc_recovery_cosine_median"] = float(np.median([e["bc_recovery_cosine_last_mean"] for e in stalled]))
@@ -155,6 +165,8 @@ def main() -> None:
                    help="push magnitude in m (default: the protocol's); the output name gets -m<cm>cm")
     p.add_argument("--blend", default="linear", choices=("linear", "tangent"),
                    help="BC+R's blend (default: the paper's linear one, which the README's numbers here use)")
+    p.add_argument("--gate-persist", type=int, default=1, help="`b2m eval --gate-persist` (BC+R); -p<K>-r<R> in the name")
+    p.add_argument("--gate-release", type=int, default=1, help="`b2m eval --gate-release` (BC+R)")
     p.add_argument("--carry", action="store_true",
                    help="push mid-carry: 5 steps after the first grasp, with the gripper held closed")
     p.add_argument("--quadrant", type=int, default=1, choices=(1, 2),
@@ -163,7 +175,8 @@ def main() -> None:
                    help="std (m) of actuation noise on each step the policy sends (`b2m eval --action-noise`); -n<cm>cm")
     a = p.parse_args()
     runs = a.results / "runs"
-    extra = {} if a.bc_only else {"encoder": runs / a.encoder, "density": runs / a.density, "blend": a.blend}
+    extra = {} if a.bc_only else {"encoder": runs / a.encoder, "density": runs / a.density, "blend": a.blend,
+                                  "gate_persist": a.gate_persist, "gate_release": a.gate_release}
     cfg = EvalConfig(task="pick-and-drop", policy=runs / a.policy, condition=a.condition, episodes=a.episodes,
                      seed=a.seed, workers=a.workers, action_noise=a.action_noise, **extra,
                      perturbation=PerturbationConfig(
@@ -177,6 +190,7 @@ def main() -> None:
     tag += "" if a.quadrant == 1 else f"-q{a.quadrant}"
     tag += "" if not a.action_noise else f"-n{100 * a.action_noise:g}cm"
     tag += "" if a.bc_only or a.blend == "linear" else f"-{a.blend}"  # BC alone has no blend
+    tag += "" if a.bc_only or (a.gate_persist, a.gate_release) == (1, 1) else f"-p{a.gate_persist}-r{a.gate_release}"
     tag += "" if a.bc_only or a.density == "density-pick-and-drop" else f"-{a.density}"
     tag += "" if a.bc_only or a.encoder == "encoder" else f"-{a.encoder}"
     out = Path(f"benchmarks/results/failures-{a.policy}-{method}-{a.condition}-seed{a.seed}{tag}.json")
