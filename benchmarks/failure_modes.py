@@ -10,6 +10,8 @@
         --encoder encoder-carry --density density-pick-and-drop-carry
     python benchmarks/failure_modes.py --results results --policy bc-pick-and-drop-shift1 --seed 0 \
         --blend tangent --gate-persist 3 --gate-release 8
+    python benchmarks/failure_modes.py --pool benchmarks/results/failures-<...>-seed{0,1,2}-<...>.json \
+        --pool-out benchmarks/results/failures-pooled-<...>.json     (several seeds' episodes, one summary)
 
 Same episodes, seeds and protocol as `b2m eval` (``--seed 1`` is disjoint from the tables' seed 0).
 Outcomes, first match wins:
@@ -32,6 +34,7 @@ the first grasp, gripper held closed); ``--quadrant 2``: theta ~ U[pi/2, pi), aw
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 import numpy as np
@@ -83,6 +86,9 @@ def classify(rec: dict, steps: list[dict]) -> dict:
         d = float(np.linalg.norm(closes[0]["rel"]))
         out["outcome"] = "closed near the object, off it" if d < FAR else "closed far from the object"
         out["close_distance_cm"], out["close_rho_bar"] = d * 100, closes[0]["rho_bar"]
+        rel = closes[0]["rel"] * 100  # tip minus object: beside it (xy) or above it (z)?
+        out["close_offset_xy_cm"], out["close_offset_z_cm"] = float(np.linalg.norm(rel[:2])), float(rel[2])
+        out["close_steps_since_handback"] = _since_handback(steps, closes[0]["t"])
     elif closes:
         out["outcome"] = "closed on the object, no lift"
     else:
@@ -92,6 +98,12 @@ def classify(rec: dict, steps: list[dict]) -> dict:
         out["outcome"] = "never closed, stalled" if stalled else "never closed, moving"
         out["final_object_distance_cm"] = far * 100
     return out
+
+
+def _since_handback(steps: list[dict], t: int) -> int | None:
+    """Steps from the last time the gate rose back to 0.5 or above, up to step t; None if it never fell below."""
+    low = [s["t"] for s in steps if s["t"] <= t and s["rho_bar"] is not None and s["rho_bar"] < 0.5]
+    return None if not low else t - low[-1]
 
 
 def _tail(steps: list[dict]) -> dict:
@@ -122,6 +134,13 @@ def summarize(eps: list[dict]) -> dict:
     far = [e for e in eps if e["outcome"] == "closed far from the object"]
     if near:
         s["closed_near_distance_cm_median"] = float(np.median(near))
+        ne = [e for e in eps if e["outcome"] == "closed near the object, off it"]
+        s["closed_near_offset_xy_cm_median"] = float(np.median([e["close_offset_xy_cm"] for e in ne]))
+        s["closed_near_offset_z_cm_median"] = float(np.median([e["close_offset_z_cm"] for e in ne]))
+        since = [e["close_steps_since_handback"] for e in ne if e["close_steps_since_handback"] is not None]
+        if since:  # BC+R whose gate had fallen before the close
+            s["closed_near_after_gate_fell"] = len(since)
+            s["closed_near_steps_since_handback_median"] = float(np.median(since))
     if far:
         s["closed_far_distance_cm_median"] = float(np.median([e["close_distance_cm"] for e in far]))
         rbs = [e["close_rho_bar"] for e in far if e["close_rho_bar"] is not None]
@@ -173,7 +192,18 @@ def main() -> None:
                    help="1: theta ~ U[0, pi/2) (the authors'); 2: U[pi/2, pi), away from the bin along x (-q2)")
     p.add_argument("--action-noise", type=float, default=0.0,
                    help="std (m) of actuation noise on each step the policy sends (`b2m eval --action-noise`); -n<cm>cm")
+    p.add_argument("--pool", nargs="+", type=Path, default=None, metavar="JSON",
+                   help="run nothing: summarize the episodes of these outputs of this script together (e.g. seeds 0-2)")
+    p.add_argument("--pool-out", type=Path, default=None, help="with --pool: where to write the pooled summary")
     a = p.parse_args()
+    if a.pool:
+        eps = [e for f in a.pool for e in json.loads(f.read_text())["episodes"]]
+        pooled = {"files": [str(f) for f in a.pool], "summary": summarize(eps)}
+        if a.pool_out:
+            write_json(a.pool_out, pooled)
+        for k, v in pooled["summary"].items():
+            print(f"{k}: {v}")
+        return
     runs = a.results / "runs"
     extra = {} if a.bc_only else {"encoder": runs / a.encoder, "density": runs / a.density, "blend": a.blend,
                                   "gate_persist": a.gate_persist, "gate_release": a.gate_release}
