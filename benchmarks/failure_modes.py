@@ -101,7 +101,7 @@ def classify(rec: dict, steps: list[dict]) -> dict:
 
 
 def _since_handback(steps: list[dict], t: int) -> int | None:
-    """Steps from the last time the gate rose back to 0.5 or above, up to step t; None if it never fell below."""
+    """Steps from the last step before t with the gate below 0.5 (recovery's larger share) to step t; None if none."""
     low = [s["t"] for s in steps if s["t"] <= t and s["rho_bar"] is not None and s["rho_bar"] < 0.5]
     return None if not low else t - low[-1]
 

@@ -95,6 +95,8 @@ def jsonl(results: Path, seed: int, cell: str, row: str) -> Path:
         return results / "bc-seeds" / f"bc{k}-s{seed}-{condition}-{m}.jsonl"
     if row in CARRY_ROWS:
         folder, suffix = CARRY_ROWS[row]
+        if folder == "time-limit" and condition != "perturbed":
+            raise SystemExit(f"row {row} has the perturbed cells only, not {cell}: pass --cells perturbed shifted-perturbed")
         return results / folder / f"s{seed}-{carry_bc}-{condition}{suffix}.jsonl"
     evals, blend, eps = ROWS[row]
     places = [results / "evals" / f"{stem}-{evals}.jsonl"] if seed == 0 and evals is not None else []
