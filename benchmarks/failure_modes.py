@@ -68,6 +68,9 @@ def classify(rec: dict, steps: list[dict]) -> dict:
     out = {"episode": rec["episode"], "length": rec["length"], "grasp": rec["grasp_success"], "drop": rec["drop_success"]}
     closes = [s for s in steps if s["close"]]
     out["first_close_step"] = closes[0]["t"] if closes else None
+    if closes:  # tip minus object at the first close: beside it (xy) or above it (z)?
+        rel = closes[0]["rel"] * 100
+        out["close_offset_xy_cm"], out["close_offset_z_cm"] = float(np.linalg.norm(rel[:2])), float(rel[2])
     if steps and steps[0]["rho_bar"] is not None:  # BC+R: how long recovery had the larger share, and where it closed
         out["steps_rho_bar_below_half"] = sum(s["rho_bar"] < 0.5 for s in steps)
         out["first_close_rho_bar"] = closes[0]["rho_bar"] if closes else None
@@ -86,8 +89,6 @@ def classify(rec: dict, steps: list[dict]) -> dict:
         d = float(np.linalg.norm(closes[0]["rel"]))
         out["outcome"] = "closed near the object, off it" if d < FAR else "closed far from the object"
         out["close_distance_cm"], out["close_rho_bar"] = d * 100, closes[0]["rho_bar"]
-        rel = closes[0]["rel"] * 100  # tip minus object: beside it (xy) or above it (z)?
-        out["close_offset_xy_cm"], out["close_offset_z_cm"] = float(np.linalg.norm(rel[:2])), float(rel[2])
         out["close_steps_since_handback"] = _since_handback(steps, closes[0]["t"])
     elif closes:
         out["outcome"] = "closed on the object, no lift"
@@ -149,6 +150,10 @@ def summarize(eps: list[dict]) -> dict:
     firsts = [e["first_close_step"] for e in eps if e["first_close_step"] is not None]
     if firsts:
         s["first_close_step_median"] = float(np.median(firsts))
+    dropped = [e for e in eps if e["outcome"] == "drop" and "close_offset_z_cm" in e]
+    if dropped:  # where a close that worked came: how far above the cylinder's centre BC closes when it succeeds
+        s["drop_close_offset_xy_cm_median"] = float(np.median([e["close_offset_xy_cm"] for e in dropped]))
+        s["drop_close_offset_z_cm_median"] = float(np.median([e["close_offset_z_cm"] for e in dropped]))
     below = [e["steps_rho_bar_below_half"] for e in eps if "steps_rho_bar_below_half" in e]
     if below:
         s["steps_rho_bar_below_half_mean"] = float(np.mean(below))
@@ -192,6 +197,7 @@ def main() -> None:
                    help="1: theta ~ U[0, pi/2) (the authors'); 2: U[pi/2, pi), away from the bin along x (-q2)")
     p.add_argument("--action-noise", type=float, default=0.0,
                    help="std (m) of actuation noise on each step the policy sends (`b2m eval --action-noise`); -n<cm>cm")
+    p.add_argument("--tag", default="", help="appended to the output name (e.g. the machine), so older outputs stay")
     p.add_argument("--pool", nargs="+", type=Path, default=None, metavar="JSON",
                    help="run nothing: summarize the episodes of these outputs of this script together (e.g. seeds 0-2)")
     p.add_argument("--pool-out", type=Path, default=None, help="with --pool: where to write the pooled summary")
@@ -223,6 +229,7 @@ def main() -> None:
     tag += "" if a.bc_only or (a.gate_persist, a.gate_release) == (1, 1) else f"-p{a.gate_persist}-r{a.gate_release}"
     tag += "" if a.bc_only or a.density == "density-pick-and-drop" else f"-{a.density}"
     tag += "" if a.bc_only or a.encoder == "encoder" else f"-{a.encoder}"
+    tag += f"-{a.tag}" if a.tag else ""
     out = Path(f"benchmarks/results/failures-{a.policy}-{method}-{a.condition}-seed{a.seed}{tag}.json")
     write_json(out, result)
     print(out)
