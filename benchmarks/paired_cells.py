@@ -113,6 +113,11 @@ def read(path: Path) -> list[dict]:
     return [json.loads(line) for line in path.read_text().splitlines()]
 
 
+def episodes(results: Path, seeds: list[int], cell: str, row: str) -> list[dict]:
+    """One row's episodes in one cell, over the evaluation seeds in order."""
+    return [e for s in seeds for e in read(jsonl(results, s, cell, row))]
+
+
 def pair_cell(results: Path, seeds: list[int], cell: str, row: str, against: str = "bc") -> dict:
     key = CELLS[cell][2]
     groups: dict[str, list[dict]] = {g: [] for g in GROUPS}

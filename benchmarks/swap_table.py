@@ -20,14 +20,10 @@ from pathlib import Path
 
 from b2m.evaluate.rollout import mcnemar_p
 from b2m.models.checkpoint import write_json, write_text
-from paired_cells import CELLS, jsonl, read
+from paired_cells import CELLS, episodes
 
 # row label -> (own row, swapped row) in paired_cells.py's names
 ROWS = {"the paper's method": ("linear", "swap"), "BC+R debounced": ("tangent-persist3-release3", "swap-tangent-p3-r3")}
-
-
-def episodes(results: Path, seeds: list[int], cell: str, row: str) -> list[dict]:
-    return [e for s in seeds for e in read(jsonl(results, s, cell, row))]
 
 
 def paired(a: list[dict], b: list[dict], key: str) -> tuple[float, float]:

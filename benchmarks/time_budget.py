@@ -25,16 +25,12 @@ import numpy as np
 
 from b2m.envs import make_env
 from b2m.models.checkpoint import write_json, write_text
-from paired_cells import CARRY_ROWS, CELLS, ROWS, jsonl, read
+from paired_cells import CARRY_ROWS, CELLS, ROWS, episodes, jsonl
 
 # BC label -> (its nominal cell, its perturbed cell) in paired_cells.py's names
 BCS = {"the tables' BC": ("nominal", "perturbed"), "shifted-action BC": ("shifted-nominal", "shifted-perturbed")}
 DEFAULT_ROWS = ["bc", "tangent-persist3-release2", "tangent-persist3-release3", "tangent-persist3-release5",
                 "tangent-persist3-release8"]
-
-
-def episodes(results: Path, seeds: list[int], cell: str, row: str) -> list[dict]:
-    return [e for s in seeds for e in read(jsonl(results, s, cell, row))]
 
 
 def steps_left(results: Path, seed: int, cell: str, row: str) -> tuple[int, int]:
