@@ -27,6 +27,9 @@ Outcomes, first match wins:
 For stalled episodes it also reports rho_bar and the cosine between BC's and the recovery's
 xyz actions over those last 20 steps: a cosine near -1 means the two cancel in the blend.
 ``--action-noise S``: b2m's actuation noise (``b2m eval --action-noise``) on every step the policy sends.
+Every episode that closes also keeps the tip's offset from the cylinder (horizontal, and height above its centre)
+over the last 5 steps into its first close (``pre_close_xy_cm``, ``pre_close_z_cm``), and the summary their
+step-by-step medians for near misses and drops: whether a near miss closed while still closing in or beside it.
 ``--carry``: the push with the object in hand of `benchmarks/carry_push.sh` (begun 5 steps after
 the first grasp, gripper held closed); ``--quadrant 2``: theta ~ U[pi/2, pi), away from the bin. Writes ``benchmarks/results/failures-<policy>-<condition>-seed<seed>.json``.
 """
@@ -45,6 +48,7 @@ from b2m.evaluate import rollout
 from b2m.models.checkpoint import write_json
 
 LAST = 20  # steps at the end of an episode in which a stall is measured
+PATH = 5  # steps before the first close whose tip-to-object offsets are kept
 FAR = 0.05  # m: a close (or a stall) this far from the object is not a near miss
 ON_TABLE_Z = 0.04  # m: a released cylinder's centre above this rests on something (the bin's rim), not the table
 
@@ -71,6 +75,11 @@ def classify(rec: dict, steps: list[dict]) -> dict:
     if closes:  # tip minus object at the first close: beside it (xy) or above it (z)?
         rel = closes[0]["rel"] * 100
         out["close_offset_xy_cm"], out["close_offset_z_cm"] = float(np.linalg.norm(rel[:2])), float(rel[2])
+        # the path into that close: was the tip still closing in on the cylinder, or standing beside it?
+        i = steps.index(closes[0])
+        path = [st["rel"] * 100 for st in steps[max(0, i - PATH): i + 1]]
+        out["pre_close_xy_cm"] = [round(float(np.linalg.norm(r[:2])), 3) for r in path]
+        out["pre_close_z_cm"] = [round(float(r[2]), 3) for r in path]
     if steps and steps[0]["rho_bar"] is not None:  # BC+R: how long recovery had the larger share, and where it closed
         out["steps_rho_bar_below_half"] = sum(s["rho_bar"] < 0.5 for s in steps)
         out["first_close_rho_bar"] = closes[0]["rho_bar"] if closes else None
@@ -154,6 +163,12 @@ def summarize(eps: list[dict]) -> dict:
     if dropped:  # where a close that worked came: how far above the cylinder's centre BC closes when it succeeds
         s["drop_close_offset_xy_cm_median"] = float(np.median([e["close_offset_xy_cm"] for e in dropped]))
         s["drop_close_offset_z_cm_median"] = float(np.median([e["close_offset_z_cm"] for e in dropped]))
+    for name, group in (("closed_near", [e for e in eps if e["outcome"] == "closed near the object, off it"]),
+                        ("drop", [e for e in eps if e["outcome"] == "drop"])):
+        full = [e for e in group if len(e.get("pre_close_xy_cm", [])) == PATH + 1]
+        if full:  # medians step by step, from PATH steps before the first close to the close
+            s[f"{name}_pre_close_xy_cm_median"] = [round(float(np.median(c)), 2) for c in zip(*(e["pre_close_xy_cm"] for e in full))]
+            s[f"{name}_pre_close_z_cm_median"] = [round(float(np.median(c)), 2) for c in zip(*(e["pre_close_z_cm"] for e in full))]
     below = [e["steps_rho_bar_below_half"] for e in eps if "steps_rho_bar_below_half" in e]
     if below:
         s["steps_rho_bar_below_half_mean"] = float(np.mean(below))
