@@ -14,6 +14,12 @@ same episodes). Why: one density seed can be lucky (with the paper's gate, seed 
 a configuration earns a place in the README only if it holds over the seeds a user could draw.
 Targets, issue 4's: perturbed and shifted + perturbed at least 20 points above BC, nominal within 10 of the
 demonstrator (100% on evaluation seed 0, the only seed it ran on; so >= 90), push at or above BC. Prints a markdown table.
+The rows can also be BC training seeds (`benchmarks/bc_seed_cells.sh`, all three BCs of the tables retrained with
+seed S), each against its own BC; the targets are then each row's against its own BC:
+
+    python benchmarks/density_seed_cells.py --results results --seeds 7 8 9 \
+        --rows tangent-persist3-release3 bc-seed1-debounced bc-seed2-debounced --against bc bc-seed1 bc-seed2 \
+        --out benchmarks/results/bc-seed-cells-seed0-debounced-amd-avx2-s7-9.json
 """
 
 from __future__ import annotations
@@ -24,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from b2m.models.checkpoint import write_json
-from paired_cells import CELLS, pair_cell
+from paired_cells import BC_SEED_ROWS, CELLS, pair_cell
 
 
 # issue 4's method targets: cell -> test of (BC+R's rate, BC's rate), in %; shifted nominal has none
@@ -56,11 +62,13 @@ def main() -> None:
     print("|" + "---|" * (len(CELLS) + 3))
     label = a.against[0] if len(a.against) == 1 else f"mean of the {len(a.against)} references"
     print(f"| {label} | " + " | ".join(f"{ref[c]:.1f}" for c in CELLS) + f" | {sum(ref.values()):.1f} | |")
-    bc = ref if a.against == ["bc"] else None
+    # targets are against BC alone: one BC for all rows, or each row's own (bc-seedS: a BC of another training seed)
+    bc_alone = all(x == "bc" or BC_SEED_ROWS.get(x, (0, ""))[1] == "bc" for x in a.against)
+    bc = ref if bc_alone else None
     for d, cells in rows.items():
         r = {c: 100 * cells[c]["rate_B"]["rate"] for c in CELLS}
         print(f"| {d} | " + " | ".join(f"{r[c]:.1f} ({r[c] - refs[d][c]:+.1f}, p {cells[c]['mcnemar_p']:.2g})" for c in CELLS)
-              + f" | {sum(r.values()):.1f} | {targets_met(r, bc)} |")
+              + f" | {sum(r.values()):.1f} | {targets_met(r, refs[d] if bc_alone else None)} |")
     mean = {c: float(np.mean([100 * rows[d][c]["rate_B"]["rate"] for d in a.rows])) for c in CELLS}
     low = {c: float(np.min([100 * rows[d][c]["rate_B"]["rate"] for d in a.rows])) for c in CELLS}
     print(f"| mean of {len(a.rows)} | " + " | ".join(f"{mean[c]:.1f} ({mean[c] - ref[c]:+.1f})" for c in CELLS)

@@ -78,10 +78,12 @@ CARRY_ROWS |= {f"swap{d}{r}": ("swap", f"{d}{r}") for d in ("", "-d0-h16", "-d1-
 # and the tangent blend behind persist 3 and release R)
 CARRY_ROWS |= {f"time-limit-t{t}{r}": ("time-limit", f"-t{t}{r}") for t in (120,)
                for r in ("", "-tangent-p3-r3", "-tangent-p3-r5", "-tangent-p3-r8")}
-# bc-seedS[-linear|-debounced]: benchmarks/bc_seed_cells.sh's pick-and-drop BC of training seed S (nominal and
-# perturbed only), alone and behind this folder's encoder and density
+# bc-seedS[-linear|-debounced]: benchmarks/bc_seed_cells.sh's BC of training seed S, alone and behind this folder's
+# encoder and density: in each cell the BC that cell's row of the tables uses (pick-and-drop, shifted-action with
+# SHIFT=1, push with TASK=push), trained with seed S
 BC_SEED_ROWS = {f"bc-seed{k}{r}": (k, m) for k in range(3)
                 for r, m in (("", "bc"), ("-linear", "bcr-linear"), ("-debounced", "bcr-debounced"))}
+BC_SEED_PREFIX = {"bc-pick-and-drop": "", "bc-pick-and-drop-shift1": "shift1-", "bc-push": "push-"}  # its file names
 GROUPS = ("both", "only A", "only B", "neither")
 
 
@@ -89,10 +91,8 @@ def jsonl(results: Path, seed: int, cell: str, row: str) -> Path:
     """The JSONL of one row in one cell and evaluation seed: the first of its places that exists."""
     _, stem, _, carry_bc, condition = CELLS[cell]
     if row in BC_SEED_ROWS:
-        if carry_bc != "bc-pick-and-drop":
-            raise SystemExit(f"row {row} has the nominal and perturbed cells only, not {cell}: pass --cells nominal perturbed")
         k, m = BC_SEED_ROWS[row]
-        return results / "bc-seeds" / f"bc{k}-s{seed}-{condition}-{m}.jsonl"
+        return results / "bc-seeds" / f"{BC_SEED_PREFIX[carry_bc]}bc{k}-s{seed}-{condition}-{m}.jsonl"
     if row in CARRY_ROWS:
         folder, suffix = CARRY_ROWS[row]
         if folder == "time-limit" and condition != "perturbed":
@@ -109,7 +109,8 @@ def jsonl(results: Path, seed: int, cell: str, row: str) -> Path:
 def read(path: Path) -> list[dict]:
     if not path.exists():
         raise SystemExit(f"{path} is missing: run `b2m reproduce` (seed 0), benchmarks/blend_variants.sh, "
-                         "eps_quantile.py or explore_carry.sh (other seeds and rows) for this row first")
+                         "eps_quantile.py, explore_carry.sh or the script that writes its folder (other seeds and "
+                         "rows; bc-seeds/: bc_seed_cells.sh, with TASK=push or SHIFT=1 for those cells) first")
     return [json.loads(line) for line in path.read_text().splitlines()]
 
 
