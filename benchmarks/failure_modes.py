@@ -76,7 +76,7 @@ def classify(rec: dict, steps: list[dict]) -> dict:
         rel = closes[0]["rel"] * 100
         out["close_offset_xy_cm"], out["close_offset_z_cm"] = float(np.linalg.norm(rel[:2])), float(rel[2])
         # the path into that close: was the tip still closing in on the cylinder, or standing beside it?
-        i = steps.index(closes[0])
+        i = next(k for k, st in enumerate(steps) if st is closes[0])  # by identity: steps hold arrays
         path = [st["rel"] * 100 for st in steps[max(0, i - PATH): i + 1]]
         out["pre_close_xy_cm"] = [round(float(np.linalg.norm(r[:2])), 3) for r in path]
         out["pre_close_z_cm"] = [round(float(r[2]), 3) for r in path]
