@@ -20,7 +20,9 @@ Then the states a closed loop reaches: for each valid episode the env is rebuilt
 object, same o_0), the tip is put at the demonstrator's close height and R cm beside the object's centre
 (R = 0..5, eight directions) or right above it and H cm higher (H = 1..4), gripper open, and each BC's
 close is read there. The fraction of such states where a BC would close is how selective its close is:
-a BC that closes 2-3 cm beside the cylinder misses it (the env grasps within about 1 cm).
+a BC that closes 2-3 cm beside the cylinder misses it (the env grasps within 1.6 cm of the centre).
+A BC that has not closed by the demonstrator's close is counted under ``not_closed_while_open``: after it
+the demonstration's gripper is closed, so BC's close can no longer be read there.
 """
 
 from __future__ import annotations
@@ -53,15 +55,13 @@ def stats(x: list[float]) -> dict:
     return {"n": len(a), "mean": round(float(a.mean()), 3), "median": round(float(np.median(a)), 3)} if len(a) else {"n": 0}
 
 
-def time_policy(run: str, episodes: list) -> dict:
-    agent = b2m.load_policy(run)
+def time_policy(agent, episodes: list) -> dict:
     th = agent.gripper_threshold
-    shift = agent_shift(run)
     lag, horiz, height, p_before, p_at, never = [], [], [], [], [], 0
     for ep in episodes:
         tc = first_close(ep.actions[:, 3], 0.5)
-        open_ = np.flatnonzero(ep.gripper[:, 0] < 0.5)
-        n = int(open_[-1]) + 1 if len(open_) else 0  # frames up to the first closed one; the gripper opens at reset
+        closed = np.flatnonzero(ep.gripper[:, 0] >= 0.5)
+        n = int(closed[0]) if len(closed) else len(ep)  # the frames before the gripper first closes (open at reset)
         p = agent.bc.predict(ep.image[:n], ep.gripper[:n])[:, 3].numpy()
         tb = first_close(p, th)
         if tb is None:
@@ -74,8 +74,7 @@ def time_policy(run: str, episodes: list) -> dict:
         p_before.append(float(p[tc - 1]))
         p_at.append(float(p[tc]))
     counts = {int(k): int(v) for k, v in zip(*np.unique(lag, return_counts=True))}
-    return {"policy": run, "shift_actions": shift, "gripper_threshold": th, "episodes": len(episodes),
-            "never_closed": never, "frames_vs_demonstrator": counts, "lag": stats(lag),
+    return {"gripper_threshold": th, "episodes": len(episodes), "not_closed_while_open": never, "frames_vs_demonstrator": counts, "lag": stats(lag),
             "horizontal_cm": stats(horiz), "height_cm": stats(height),
             "p_close_frame_before": stats(p_before), "p_close_at_demonstrator_close": stats(p_at)}
 
@@ -85,8 +84,8 @@ HEIGHTS_CM = (1, 2, 3, 4)
 DIRECTIONS = 8
 
 
-def probe_images(ds, episodes: list) -> tuple[dict, np.ndarray]:
-    """Images of the tip beside / above each episode's object, gripper open: {label: (E*K, H, W, 3)}, and o_0s."""
+def probe_images(ds, episodes: list) -> dict[str, np.ndarray]:
+    """Images of the tip beside / above each episode's object, gripper open: {label: (E*K, H, W, 3)}."""
     env = make_env(ds.task, **ds.env_kwargs)
     angles = 2 * np.pi * np.arange(DIRECTIONS) / DIRECTIONS
     images: dict[str, list] = {f"beside {r} cm": [] for r in RADII_CM} | {f"above +{h} cm": [] for h in HEIGHTS_CM}
@@ -106,8 +105,7 @@ def probe_images(ds, episodes: list) -> tuple[dict, np.ndarray]:
     return {k: np.stack(v) for k, v in images.items()}
 
 
-def probe_policy(run: str, images: dict) -> dict:
-    agent = b2m.load_policy(run)
+def probe_policy(agent, images: dict) -> dict:
     out = {}
     for label, ims in images.items():
         p = agent.bc.predict(ims, np.zeros((len(ims), 1), np.float32))[:, 3].numpy()
@@ -143,7 +141,11 @@ def main() -> None:
     out = {"data": args.data, "valid_episodes": len(eps),
            "demonstrator": {"horizontal_cm": stats(demo_h), "height_cm": stats(demo_z),
                             "frame_before_minus_close": {"horizontal_cm": stats(step_h), "height_cm": stats(step_z)}},
-           "policies": [time_policy(r, eps) | {"probes": probe_policy(r, images)} for r in args.policies]}
+           "policies": []}
+    for run in args.policies:
+        agent = b2m.load_policy(run)
+        out["policies"].append({"policy": run, "shift_actions": agent_shift(run)} | time_policy(agent, eps)
+                               | {"probes": probe_policy(agent, images)})
     write_json(Path(args.out), out)
     d = out["demonstrator"]
     print(f"{len(eps)} valid episodes; demonstrator closes {d['horizontal_cm']['median']} cm beside, "
@@ -151,7 +153,7 @@ def main() -> None:
           f"+{d['frame_before_minus_close']['horizontal_cm']['median']} / +{d['frame_before_minus_close']['height_cm']['median']} cm")
     for r in out["policies"]:
         print(f"{r['policy']} (shift {r['shift_actions']}): frames vs demonstrator {r['frames_vs_demonstrator']}, "
-              f"never {r['never_closed']}; at its close {r['horizontal_cm'].get('median')} cm beside, "
+              f"not closed while open {r['not_closed_while_open']}; at its close {r['horizontal_cm'].get('median')} cm beside, "
               f"{r['height_cm'].get('median')} cm above; p(close) the frame before {r['p_close_frame_before'].get('median')}"
               f" (threshold {r['gripper_threshold']:.3f})")
         print("   closes at the probes: " + ", ".join(f"{k} {v['closes']}/{v['states']}" for k, v in r["probes"].items()))
