@@ -1,0 +1,155 @@
+"""Where each pick-and-drop BC starts down towards the cylinder, and how hard it lines up on the way.
+
+    python benchmarks/descent_probe.py --data results/data/pick-and-drop.hdf5 \
+        --policies results/runs/bc-pick-and-drop results/runs/bc-pick-and-drop-shift1 ... \
+        --out benchmarks/results/descent-probe-seed0.json
+
+Why: the shifted-action BC (``--shift-actions 1``) comes down 2-3 cm beside the cylinder in closed loop
+far more often than the tables' BC, while its close is timed like theirs (benchmarks/close_timing.py).
+The demonstrator works in phases: it lines up above the cylinder at the approach height (7 cm) until
+it is within 0.8 cm of the centre, then descends, correcting sideways on the way. A BC trained on the
+next command sees, on the last frame of the lining-up, the first command of the descent. The reading to
+test: the shifted BC starts down while still 1-2 cm off, and on the way down (tip 1-3 cm off the centre,
+states the demonstrations hardly visit) it corrects sideways too little to make up for it.
+
+Two measurements, neither of which trains anything:
+
+1. Open loop on the valid episodes (``mask/valid``, which no BC trained on): every frame before the
+   gripper first closes goes through BC. The frames at the approach height (tip above 6 cm) are binned
+   by the tip's horizontal distance to the cylinder's centre; per bin, the fraction in which the BC's
+   command descends (dz < -1 cm), beside the same fraction for the recorded command of that frame (the
+   tables' BC's label) and of the next frame (the shifted BC's label).
+2. States off the demonstrations: for each valid episode the env is rebuilt from its seed (same object,
+   same o_0), the tip is put, gripper open, at a height of 7, 5 or 3 cm and R = 0-4 cm beside the
+   cylinder's centre (eight directions), and each BC's command is read there: its dz, its speed towards
+   the centre (inward, cm per step) and that speed over R (the share of the offset it would make up in
+   one step; the demonstrator's descent commands 0.5). The demonstrator's clean command at the same
+   states is given beside it (its lining-up at 7 cm when R >= 0.8 cm, its descent otherwise).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+import b2m
+from b2m.data import open_dataset
+from b2m.envs import make_env
+from b2m.experts.pick_and_drop import APPROACH_Z, GRASP_Z, PickAndDropExpert
+from b2m.models.checkpoint import write_json
+from close_timing import DIRECTIONS, agent_shift, first_close
+
+HEIGHTS_CM = (7, 5, 3)
+RADII_CM = (0, 1, 2, 3, 4)
+BINS_CM = (0.0, 0.8, 1.5, 2.5, 4.0, np.inf)  # horizontal distance bins at the approach height
+DESCENDS_CM = -1.0  # a command with dz below this descends (the lining-up commands hold the height)
+APPROACH_FRAME_Z = 0.06  # frames with the tip above this count as at the approach height
+
+
+def open_loop(agent, episodes: list) -> dict:
+    """Per horizontal-distance bin at the approach height: how often BC, this frame's and next frame's labels descend."""
+    rows = {k: {"frames": 0, "bc": 0, "label_now": 0, "label_next": 0} for k in bin_labels()}
+    for ep in episodes:
+        closed = np.flatnonzero(ep.gripper[:, 0] >= 0.5)
+        n = int(closed[0]) if len(closed) else len(ep)
+        a = agent.bc.predict(ep.image[:n], ep.gripper[:n])[:, :3].numpy()
+        r = np.linalg.norm(ep.ee_pos[:n, :2] - ep.object_pos[:n, :2], axis=1) * 100
+        for t in np.flatnonzero(ep.ee_pos[: n - 1, 2] > APPROACH_FRAME_Z):  # n - 1: the next frame's label exists
+            row = rows[bin_of(r[t])]
+            row["frames"] += 1
+            row["bc"] += int(a[t, 2] * 100 < DESCENDS_CM)
+            row["label_now"] += int(ep.actions[t, 2] * 100 < DESCENDS_CM)
+            row["label_next"] += int(ep.actions[t + 1, 2] * 100 < DESCENDS_CM)
+    return rows
+
+
+def bin_labels() -> list[str]:
+    return [f"{lo:g}-{hi:g} cm" for lo, hi in zip(BINS_CM[:-1], BINS_CM[1:])]
+
+
+def bin_of(r_cm: float) -> str:
+    i = int(np.searchsorted(BINS_CM, r_cm, side="right")) - 1
+    return bin_labels()[i]
+
+
+def probe_states(ds, episodes: list) -> dict[str, dict[str, np.ndarray]]:
+    """{label: {"image": (K, H, W, 3), "offset": (K, 2) tip minus centre in m, "demonstrator": (K, 3) clean command}}."""
+    env = make_env(ds.task, **ds.env_kwargs)
+    expert = PickAndDropExpert()
+    angles = 2 * np.pi * np.arange(DIRECTIONS) / DIRECTIONS
+    out: dict[str, dict[str, list]] = {}
+    for ep in episodes:
+        tc = first_close(ep.actions[:, 3], 0.5)
+        obj = ep.object_pos[tc].astype(float)
+        for h in HEIGHTS_CM:
+            for r in RADII_CM:
+                row = out.setdefault(f"z {h} cm, {r} cm off", {"image": [], "offset": [], "demonstrator": []})
+                for a in angles if r else angles[:1]:
+                    off = r / 100 * np.array([np.cos(a), np.sin(a)])
+                    pos = np.array([obj[0] + off[0], obj[1] + off[1], h / 100])
+                    env.reset(seed=int(ep.attrs["seed"]))
+                    env.teleport(pos, obj, closed=False)
+                    obs, _ = env.observe()
+                    lining_up = h / 100 >= APPROACH_Z - 1e-9 and r / 100 >= 0.008
+                    goal = np.array([obj[0], obj[1], APPROACH_Z if lining_up else GRASP_Z])
+                    row["image"].append(obs["image"])
+                    row["offset"].append(off)
+                    row["demonstrator"].append(expert.towards(pos, goal))
+    env.close()
+    return {k: {f: np.stack(v) for f, v in row.items()} for k, row in out.items()}
+
+
+def command_stats(a: np.ndarray, off: np.ndarray) -> dict:
+    """Medians over the states: dz, the inward speed, inward over R, all in cm per step; the share descending."""
+    r = np.linalg.norm(off, axis=1)
+    inward = -(a[:, :2] * off).sum(1) / np.where(r > 0, r, 1)  # 0 cm off: no direction, reported as 0
+    s = {"states": len(a), "dz_cm": round(float(np.median(a[:, 2])) * 100, 3),
+         "descends": int((a[:, 2] * 100 < DESCENDS_CM).sum())}
+    if r.max() > 0:
+        s |= {"inward_cm": round(float(np.median(inward)) * 100, 3),
+              "inward_over_offset": round(float(np.median(inward / np.where(r > 0, r, 1))), 3)}
+    return s
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--data", required=True, help="the pick-and-drop dataset the BCs were trained on")
+    ap.add_argument("--policies", nargs="+", required=True, help="BC run folders")
+    ap.add_argument("--out", required=True, help="JSON to write")
+    args = ap.parse_args()
+    with open_dataset(args.data) as ds:
+        if ds.task != "pick-and-drop":
+            raise SystemExit(f"{args.data} holds {ds.task!r} demonstrations; this measures the pick-and-drop descent")
+        eps = [e for e in ds.iter_episodes(ds.valid) if (e.actions[:, 3] >= 0.5).any()]
+        states = probe_states(ds, eps)
+    out = {"data": args.data, "valid_episodes": len(eps), "descends_below_cm": DESCENDS_CM,
+           "demonstrator_probes": {k: command_stats(s["demonstrator"], s["offset"]) for k, s in states.items()},
+           "policies": []}
+    for run in args.policies:
+        agent = b2m.load_policy(run)
+        probes = {}
+        for k, s in states.items():
+            a = agent.bc.predict(s["image"], np.zeros((len(s["image"]), 1), np.float32))[:, :3].numpy()
+            probes[k] = command_stats(a, s["offset"])
+        out["policies"].append({"policy": run, "shift_actions": agent_shift(run),
+                                "open_loop_at_approach_height": open_loop(agent, eps), "probes": probes})
+    write_json(Path(args.out), out)
+    print(f"{len(eps)} valid episodes")
+    for r in out["policies"]:
+        print(f"{r['policy']} (shift {r['shift_actions']})")
+        print("   open loop, descending at 7 cm (BC / label now / label next, of frames): " + "; ".join(
+            f"{k} {v['bc']}/{v['label_now']}/{v['label_next']} of {v['frames']}"
+            for k, v in r["open_loop_at_approach_height"].items()))
+        for h in HEIGHTS_CM:
+            print(f"   z {h} cm: " + "; ".join(
+                f"{rr} cm: dz {p['dz_cm']:+.2f} in {p.get('inward_cm', 0):+.2f} ({p.get('inward_over_offset', 0):.2f}) "
+                f"desc {p['descends']}/{p['states']}"
+                for rr in RADII_CM for p in [r["probes"][f"z {h} cm, {rr} cm off"]]))
+    print("demonstrator: " + "; ".join(f"{k}: dz {v['dz_cm']:+.2f} in {v.get('inward_cm', 0):+.2f}"
+                                       for k, v in out["demonstrator_probes"].items()))
+
+
+if __name__ == "__main__":
+    main()
