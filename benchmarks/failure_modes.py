@@ -30,6 +30,8 @@ xyz actions over those last 20 steps: a cosine near -1 means the two cancel in t
 Every episode that closes also keeps the tip's offset from the cylinder (horizontal, and height above its centre)
 over the last 5 steps into its first close (``pre_close_xy_cm``, ``pre_close_z_cm``), and the summary their
 step-by-step medians for near misses and drops: whether a near miss closed while still closing in or beside it.
+It also keeps that close's final descent (``descent_xy_cm``): the horizontal offset at the tip's last step above
+6 cm before the close, and where the tip first came below 5 and 3 cm, with the steps from that top to the close.
 ``--carry``: the push with the object in hand of `benchmarks/carry_push.sh` (begun 5 steps after
 the first grasp, gripper held closed); ``--quadrant 2``: theta ~ U[pi/2, pi), away from the bin. Writes ``benchmarks/results/failures-<policy>-<condition>-seed<seed>.json``.
 """
@@ -51,6 +53,9 @@ LAST = 20  # steps at the end of an episode in which a stall is measured
 PATH = 5  # steps before the first close whose tip-to-object offsets are kept
 FAR = 0.05  # m: a close (or a stall) this far from the object is not a near miss
 ON_TABLE_Z = 0.04  # m: a released cylinder's centre above this rests on something (the bin's rim), not the table
+TOP_Z = 0.06  # m: the tip's last step above this before the first close is where its final descent starts
+DESCENT_Z = (0.05, 0.03)  # m: tip heights at which that descent's horizontal offset is read
+START_BINS_CM = (0.0, 1.0, 1.5, 2.0, 3.0, float("inf"))  # the descents' offsets at their top, binned in the summary
 
 
 def _episode(i: int) -> dict:
@@ -80,6 +85,7 @@ def classify(rec: dict, steps: list[dict]) -> dict:
         path = [st["rel"] * 100 for st in steps[max(0, i - PATH): i + 1]]
         out["pre_close_xy_cm"] = [round(float(np.linalg.norm(r[:2])), 3) for r in path]
         out["pre_close_z_cm"] = [round(float(r[2]), 3) for r in path]
+        out.update(_descent(steps[: i + 1]))
     if steps and steps[0]["rho_bar"] is not None:  # BC+R: how long recovery had the larger share, and where it closed
         out["steps_rho_bar_below_half"] = sum(s["rho_bar"] < 0.5 for s in steps)
         out["first_close_rho_bar"] = closes[0]["rho_bar"] if closes else None
@@ -108,6 +114,20 @@ def classify(rec: dict, steps: list[dict]) -> dict:
         out["outcome"] = "never closed, stalled" if stalled else "never closed, moving"
         out["final_object_distance_cm"] = far * 100
     return out
+
+
+def _descent(steps: list[dict]) -> dict:
+    """The final descent into the first close (the last element of steps): from the tip's last step above TOP_Z,
+    the horizontal offset from the cylinder there and where the tip first comes below each DESCENT_Z, in cm
+    (None: it never was above TOP_Z, or never came below that height), and the steps from there to the close."""
+    top = max((k for k, st in enumerate(steps) if st["ee"][2] > TOP_Z), default=None)
+    if top is None:
+        return {}
+    xy = [round(float(np.linalg.norm(steps[top]["rel"][:2])) * 100, 3)]
+    for z in DESCENT_Z:
+        k = next((k for k in range(top, len(steps)) if steps[k]["ee"][2] < z), None)
+        xy.append(None if k is None else round(float(np.linalg.norm(steps[k]["rel"][:2])) * 100, 3))
+    return {"descent_xy_cm": xy, "descent_steps": len(steps) - 1 - top}
 
 
 def _since_handback(steps: list[dict], t: int) -> int | None:
@@ -169,6 +189,22 @@ def summarize(eps: list[dict]) -> dict:
         if full:  # medians step by step, from PATH steps before the first close to the close
             s[f"{name}_pre_close_xy_cm_median"] = [round(float(np.median(c)), 2) for c in zip(*(e["pre_close_xy_cm"] for e in full))]
             s[f"{name}_pre_close_z_cm_median"] = [round(float(np.median(c)), 2) for c in zip(*(e["pre_close_z_cm"] for e in full))]
+        down = [e for e in group if "descent_xy_cm" in e]
+        if down:  # the final descent: offset at its top, at 5 and at 3 cm (medians over the episodes that got there)
+            s[f"{name}_descent_xy_cm_median"] = [
+                None if not (c := [v for v in col if v is not None]) else round(float(np.median(c)), 2)
+                for col in zip(*(e["descent_xy_cm"] for e in down))]
+            s[f"{name}_descent_steps_median"] = float(np.median([e["descent_steps"] for e in down]))
+    starts = [e for e in eps if "descent_xy_cm" in e]
+    if starts:  # every final descent by how far off the centre it began, and what came of it
+        bins: dict[str, dict[str, int]] = {}
+        for lo, hi in zip(START_BINS_CM[:-1], START_BINS_CM[1:]):
+            group = [e for e in starts if lo <= e["descent_xy_cm"][0] < hi]
+            near = sum(e["outcome"] == "closed near the object, off it" for e in group)
+            drop = sum(e["outcome"] == "drop" for e in group)
+            bins[f"{lo:g}-{hi:g} cm"] = {"descents": len(group), "drop": drop, "closed near": near,
+                                         "other": len(group) - drop - near}
+        s["descent_start_xy_cm_bins"] = bins
     below = [e["steps_rho_bar_below_half"] for e in eps if "steps_rho_bar_below_half" in e]
     if below:
         s["steps_rho_bar_below_half_mean"] = float(np.mean(below))
