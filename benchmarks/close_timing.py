@@ -118,16 +118,26 @@ def agent_shift(run: str) -> int:
     return int(json.loads((Path(run) / "config.json").read_text())["train"].get("shift_actions", 0))
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def parse_args(doc: str) -> argparse.Namespace:
+    """The arguments every probe of the pick-and-drop BCs takes: --data, --policies, --out."""
+    ap = argparse.ArgumentParser(description=doc.split("\n\n")[0])
     ap.add_argument("--data", required=True, help="the pick-and-drop dataset the BCs were trained on")
     ap.add_argument("--policies", nargs="+", required=True, help="BC run folders")
     ap.add_argument("--out", required=True, help="JSON to write")
-    args = ap.parse_args()
+    return ap.parse_args()
+
+
+def closing_episodes(ds, measures: str) -> list:
+    """The valid (held-out) pick-and-drop episodes in which the demonstrator closes; refuses another task."""
+    if ds.task != "pick-and-drop":
+        raise SystemExit(f"{ds.path} holds {ds.task!r} demonstrations; this measures {measures}")
+    return [e for e in ds.iter_episodes(ds.valid) if (e.actions[:, 3] >= 0.5).any()]
+
+
+def main() -> None:
+    args = parse_args(__doc__)
     with open_dataset(args.data) as ds:
-        if ds.task != "pick-and-drop":
-            raise SystemExit(f"{args.data} holds {ds.task!r} demonstrations; this measures pick-and-drop closes")
-        eps = [e for e in ds.iter_episodes(ds.valid) if (e.actions[:, 3] >= 0.5).any()]
+        eps = closing_episodes(ds, "pick-and-drop closes")
         images = probe_images(ds, eps)
     demo_h, demo_z, step_z, step_h = [], [], [], []
     for ep in eps:

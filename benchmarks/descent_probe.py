@@ -33,7 +33,6 @@ Two measurements, neither of which trains anything:
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +42,7 @@ from b2m.data import open_dataset
 from b2m.envs import make_env
 from b2m.experts.pick_and_drop import APPROACH_Z, GRASP_Z, PickAndDropExpert
 from b2m.models.checkpoint import write_json
-from close_timing import DIRECTIONS, agent_shift, first_close
+from close_timing import DIRECTIONS, agent_shift, closing_episodes, first_close, parse_args
 
 HEIGHTS_CM = (7, 5, 3)
 RADII_CM = (0, 1, 2, 3, 4)
@@ -140,15 +139,9 @@ def command_stats(a: np.ndarray, off: np.ndarray) -> dict:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--data", required=True, help="the pick-and-drop dataset the BCs were trained on")
-    ap.add_argument("--policies", nargs="+", required=True, help="BC run folders")
-    ap.add_argument("--out", required=True, help="JSON to write")
-    args = ap.parse_args()
+    args = parse_args(__doc__)
     with open_dataset(args.data) as ds:
-        if ds.task != "pick-and-drop":
-            raise SystemExit(f"{args.data} holds {ds.task!r} demonstrations; this measures the pick-and-drop descent")
-        eps = [e for e in ds.iter_episodes(ds.valid) if (e.actions[:, 3] >= 0.5).any()]
+        eps = closing_episodes(ds, "the pick-and-drop descent")
         states = probe_states(ds, eps)
     out = {"data": args.data, "valid_episodes": len(eps), "descends_below_cm": DESCENDS_CM,
            "demonstrator_probes": {k: side_stats(s["demonstrator"], s) for k, s in states.items()},
