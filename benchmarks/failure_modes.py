@@ -119,7 +119,8 @@ def classify(rec: dict, steps: list[dict]) -> dict:
 def _descent(steps: list[dict]) -> dict:
     """The final descent into the first close (the last element of steps): from the tip's last step above TOP_Z,
     the horizontal offset from the cylinder there and where the tip first comes below each DESCENT_Z, in cm
-    (None: it never was above TOP_Z, or never came below that height), and the steps from there to the close."""
+    (None where it never came below that height), and the steps from there to the close. Nothing if the tip
+    was never above TOP_Z before the close."""
     top = max((k for k, st in enumerate(steps) if st["ee"][2] > TOP_Z), default=None)
     if top is None:
         return {}
