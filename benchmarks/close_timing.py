@@ -55,13 +55,18 @@ def stats(x: list[float]) -> dict:
     return {"n": len(a), "mean": round(float(a.mean()), 3), "median": round(float(np.median(a)), 3)} if len(a) else {"n": 0}
 
 
+def open_frames(ep) -> int:
+    """How many frames the episode opens with before its gripper first closes (it is open at reset)."""
+    closed = np.flatnonzero(ep.gripper[:, 0] >= 0.5)
+    return int(closed[0]) if len(closed) else len(ep)
+
+
 def time_policy(agent, episodes: list) -> dict:
     th = agent.gripper_threshold
     lag, horiz, height, p_before, p_at, never = [], [], [], [], [], 0
     for ep in episodes:
         tc = first_close(ep.actions[:, 3], 0.5)
-        closed = np.flatnonzero(ep.gripper[:, 0] >= 0.5)
-        n = int(closed[0]) if len(closed) else len(ep)  # the frames before the gripper first closes (open at reset)
+        n = open_frames(ep)
         p = agent.bc.predict(ep.image[:n], ep.gripper[:n])[:, 3].numpy()
         tb = first_close(p, th)
         if tb is None:

@@ -42,7 +42,7 @@ from b2m.data import open_dataset
 from b2m.envs import make_env
 from b2m.experts.pick_and_drop import APPROACH_Z, GRASP_Z, PickAndDropExpert
 from b2m.models.checkpoint import write_json
-from close_timing import DIRECTIONS, agent_shift, closing_episodes, first_close, parse_args
+from close_timing import DIRECTIONS, agent_shift, closing_episodes, first_close, open_frames, parse_args
 
 HEIGHTS_CM = (7, 5, 3)
 RADII_CM = (0, 1, 2, 3, 4)
@@ -57,8 +57,7 @@ def open_loop(agent, episodes: list) -> dict:
     rows = {k: {"frames": 0, "bc": 0, "label_now": 0, "label_next": 0} for k in bin_labels()}
     inward: dict[str, dict[str, list]] = {k: {"bc": [], "label_now": [], "label_next": []} for k in bin_labels()}
     for ep in episodes:
-        closed = np.flatnonzero(ep.gripper[:, 0] >= 0.5)
-        n = int(closed[0]) if len(closed) else len(ep)
+        n = open_frames(ep)
         a = agent.bc.predict(ep.image[:n], ep.gripper[:n])[:, :3].numpy()
         off = ep.ee_pos[:n, :2] - ep.object_pos[:n, :2]
         r = np.linalg.norm(off, axis=1)

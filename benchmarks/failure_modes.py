@@ -200,11 +200,11 @@ def summarize(eps: list[dict]) -> dict:
     if starts:  # every final descent by how far off the centre it began, and what came of it
         bins: dict[str, dict[str, int]] = {}
         for lo, hi in zip(START_BINS_CM[:-1], START_BINS_CM[1:]):
-            group = [e for e in starts if lo <= e["descent_xy_cm"][0] < hi]
-            near = sum(e["outcome"] == "closed near the object, off it" for e in group)
-            drop = sum(e["outcome"] == "drop" for e in group)
-            bins[f"{lo:g}-{hi:g} cm"] = {"descents": len(group), "drop": drop, "closed near": near,
-                                         "other": len(group) - drop - near}
+            inbin = [e for e in starts if lo <= e["descent_xy_cm"][0] < hi]
+            near = sum(e["outcome"] == "closed near the object, off it" for e in inbin)
+            drop = sum(e["outcome"] == "drop" for e in inbin)
+            bins[f"{lo:g}-{hi:g} cm"] = {"descents": len(inbin), "drop": drop, "closed near": near,
+                                         "other": len(inbin) - drop - near}
         s["descent_start_xy_cm_bins"] = bins
     below = [e["steps_rho_bar_below_half"] for e in eps if "steps_rho_bar_below_half" in e]
     if below:
