@@ -42,6 +42,8 @@ def test_run_folders_are_complete(runs):
     assert "demos:pick-and-drop" in diag["datasets"] and (enc / "latent_map.png").stat().st_size > 0
     calib = json.loads((den / "config.json").read_text())["calibration"]
     assert np.isfinite(calib["eps_log"]) and calib["eta"] > 0
+    tail = calib["tail"]  # the held-out steps below eps, and the episode that holds the most of them
+    assert 0 < tail["top_steps"] <= tail["steps_below"] and 1 <= tail["episodes_below"] <= tail["steps_below"]
     grip = json.loads((runs[1] / "config.json").read_text())["calibration"]
     assert 0 < grip["gripper_threshold"] < 1 and grip["close_moments"] >= 0
     assert 0 < grip["release_threshold"] < 1 and grip["carry_frames"] >= 0
@@ -260,6 +262,41 @@ def test_o0_gain_is_zero_for_a_density_blind_to_o0(runs, tiny_demos, tmp_path):
     blind = o0_gain(net, valid, z, train)
     assert blind["o0_gain_nats_median"] == 0.0 and blind["swapped_lower"] == 0.0
     assert not np.allclose(own, log_rho(net, valid, z))  # the zeroing changed the density: the 0 is not a no-op
+
+
+def test_eps_tail_names_the_episode_that_sets_eps(monkeypatch):
+    from b2m.data.arrays import FlatEpisodes
+    from b2m.train import density
+    from b2m.train.density import describe, eps_tail
+    lengths = np.array([50, 50, 50, 50])
+    valid = FlatEpisodes(names=[f"demo_{k}" for k in range(4)], images=torch.zeros(0), gripper=torch.zeros(0),
+                         actions=torch.full((200, 4), 0.01), ee_pos=np.zeros((200, 3)),
+                         starts=np.array([0, 50, 100, 150]), lengths=lengths)
+    calib = {"quantile": 0.02, "eta": 0.02}
+    spread = np.full(200, 5.0)
+    spread[[3, 60, 120, 170]] = [0.0, 0.1, 0.2, 0.3]  # one low step in each episode
+    eps = float(np.quantile(spread, 0.05))
+    calib.update(eps_log=eps, tail=eps_tail(spread, valid, eps))
+    assert calib["tail"]["steps_below"] == 4 and calib["tail"]["episodes_below"] == 4
+    assert "warning" not in describe(calib)
+    one = np.full(200, 5.0)
+    one[100:106] = -3.0 - 0.1 * np.arange(6)  # an episode the density models badly: all of the tail is its
+    eps = float(np.quantile(one, 0.02))
+    calib.update(eps_log=eps, tail=eps_tail(one, valid, eps))
+    assert calib["tail"] == {"steps_below": 4, "episodes_below": 1, "top_episode": "demo_2", "top_steps": 4,
+                             "top_share": 1.0}
+    assert "warning: one held-out episode, demo_2, holds 4 of the 4" in describe(calib)
+    # `b2m calibrate density --trim-episodes 1` leaves that episode out and takes the quantile over the others
+    lr = 5.0 + np.random.default_rng(0).normal(size=200)
+    lr[100:106] = -3.0 - 0.1 * np.arange(6)
+    monkeypatch.setattr(density, "log_rho", lambda net, eps, z: lr)
+    trimmed = density.calibrate(None, valid, None, valid, 0.02, trim_episodes=1)
+    assert trimmed["left_out"] == ["demo_2"] and trimmed["trim_episodes"] == 1
+    assert trimmed["eps_log"] == pytest.approx(np.quantile(np.delete(lr, np.s_[100:150]), 0.02))
+    assert trimmed["eps_log"] > density.calibrate(None, valid, None, valid, 0.02)["eps_log"] > -4
+    assert trimmed["tail"]["top_episode"] != "demo_2" and "trim_episodes" not in density.calibrate(None, valid, None, valid, 0.02)
+    with pytest.raises(ValueError, match=r"--trim-episodes must be in \[0, 3\] \(held-out episodes in this data: 4\)"):
+        density.calibrate(None, valid, None, valid, 0.02, trim_episodes=4)
 
 
 def test_density_config_errors():
@@ -657,6 +694,11 @@ def test_calibrate_recomputes_thresholds_without_touching_the_weights(runs, tiny
     assert after["calibration"]["quantile"] == after["train"]["calibration_quantile"] == 0.5
     assert after["calibration"]["eps_log"] > before[den]["calibration"]["eps_log"]
     assert after["calibration"]["eps_log"] == pytest.approx(after["calibration"]["log_rho_valid_median"])
+    capsys.readouterr()  # this data holds one held-out episode, which cannot be left out
+    assert main(["calibrate", "density", str(den), "--encoder", str(enc), "--data", str(tiny_demos),
+                 "--trim-episodes", "1"]) == 2
+    assert "--trim-episodes must be in [0, 0] (held-out episodes in this data: 1)" in capsys.readouterr().err
+    assert json.loads((den / "config.json").read_text()) == after
     assert main(["calibrate", "policy", str(bc), "--data", str(tiny_demos), "--gripper-quantile", "0",
                  "--release-quantile", "0"]) == 0
     grip = json.loads((bc / "config.json").read_text())

@@ -472,10 +472,16 @@ class CalibrateDensityConfig:
     quantile: float | None = None
     """eps is this quantile of held-out log rho. Default: the default of the command that made the run (`b2m train
     density`'s 0.02, `b2m ensemble`'s 0.05), whatever quantile the run was trained with."""
+    trim_episodes: int = 0
+    """Leave out the K held-out episodes that hold the most steps below eps, one at a time, before taking the
+    quantile (b2m's, not training's: eps is over every held-out episode there). Training warns when one episode
+    holds most of them; see docs/results.md, "Where eps comes from"."""
 
     def __post_init__(self) -> None:
         if self.quantile is not None and not 0 < self.quantile < 1:
             raise ValueError(f"--quantile must be in (0, 1), got {self.quantile}")
+        if self.trim_episodes < 0:
+            raise ValueError(f"--trim-episodes must be >= 0 (0: every held-out episode counts), got {self.trim_episodes}")
 
 
 @dataclass(frozen=True)

@@ -85,6 +85,11 @@ def write_report(out: Path, cfg, results: dict, paper: dict, diag: dict, density
         alive = ", ".join(f"{m['channels'][-1] - m['dead'][-1]}/{m['channels'][-1]}" for m in dd.get("trunk", [])) or "-"
         lines.append(f"| {t} | {nll:.3f} | {calib[t]['eps_log']:.3f} | {calib[t]['eta']:.4f} | {gain} | {auroc} | "
                      f"{alone} | {alive} |")
+    for t in density_nll:
+        tail = calib[t].get("tail")  # absent from runs calibrated before it was recorded
+        if tail and tail["top_share"] > 0.5:
+            lines += ["", f"{t}: eps is mostly one held-out episode's: {tail['top_episode']} holds {tail['top_steps']} "
+                      f"of the {tail['steps_below']} held-out steps below it (`b2m score` shows that episode's log rho)."]
     if density_diag:
         lines += ["", "From `b2m diagnose density` (`diagnostics/density-<task>/diagnostics.json`): the AUROC of "
                   "log rho for held-out demonstration states against the same states displaced 5-15 cm, recovery "

@@ -85,16 +85,45 @@ def summarise_o0(own: np.ndarray, swapped: np.ndarray) -> dict[str, float]:
             "o0_images": int(len(swapped))}
 
 
-def calibrate(net: DensityNet, valid: FlatEpisodes, z_valid: torch.Tensor, train: FlatEpisodes, q: float) -> dict[str, Any]:
+def calibrate(net: DensityNet, valid: FlatEpisodes, z_valid: torch.Tensor, train: FlatEpisodes, q: float,
+              trim_episodes: int = 0) -> dict[str, Any]:
+    """eps, the q-quantile of held-out log rho, and eta. ``trim_episodes`` K > 0 (`b2m calibrate density
+    --trim-episodes`, not training's) leaves out, one at a time, the K held-out episodes that hold the most steps
+    below eps before taking the quantile over the rest; they are recorded under ``left_out``."""
+    if not 0 <= trim_episodes < len(valid.lengths):
+        raise ValueError(f"--trim-episodes must be in [0, {len(valid.lengths) - 1}] (held-out episodes in this data: "
+                         f"{len(valid.lengths)}), got {trim_episodes}")
     lr = log_rho(net, valid, z_valid)
     step = np.linalg.norm(train.actions[:, :3].numpy(), axis=1)
+    keep, left_out = np.ones(len(lr), bool), []
+    for _ in range(trim_episodes):
+        top = eps_tail(lr, valid, float(np.quantile(lr[keep], q)), keep)["top_episode"]
+        left_out.append(top)
+        keep &= valid.episode_of != valid.names.index(top)
+    eps = float(np.quantile(lr[keep], q))
     return {
         "quantile": q,
-        "eps_log": float(np.quantile(lr, q)),  # gate offset for sigmoid((log rho - eps) / tau)
-        "eps_density": float(np.quantile(np.exp(lr), q)),  # for the paper-literal gate on rho
+        "eps_log": eps,  # gate offset for sigmoid((log rho - eps) / tau)
+        "eps_density": float(np.quantile(np.exp(lr[keep]), q)),  # for the paper-literal gate on rho
         "log_rho_valid_median": float(np.median(lr)),
         "eta": float(np.median(step[step > 0])),  # median demonstration step length (m)
+        "tail": eps_tail(lr, valid, eps, keep),
+        **({"trim_episodes": trim_episodes, "left_out": left_out} if trim_episodes else {}),
     }
+
+
+def eps_tail(lr: np.ndarray, valid: FlatEpisodes, eps: float, keep: np.ndarray | None = None) -> dict[str, Any]:
+    """Which held-out episodes hold the steps whose log rho (``lr``, (N,)) is below eps (of the steps ``keep``).
+
+    A low quantile of a few episodes' steps is a few dozen steps, and one episode that the density
+    models badly can hold all of them and so set eps alone (docs/results.md, "Where eps comes
+    from"). ``top_share`` is the share of those steps in the episode that holds the most.
+    """
+    below = (lr < eps) if keep is None else (lr < eps) & keep
+    counts = np.bincount(valid.episode_of[below], minlength=len(valid.lengths))
+    top, n = int(np.argmax(counts)), int(below.sum())
+    return {"steps_below": n, "episodes_below": int((counts > 0).sum()), "top_episode": valid.names[top],
+            "top_steps": int(counts[top]), "top_share": float(counts[top] / n) if n else 0.0}
 
 
 def check_demos(ds: Dataset, path: Path, image_size: int, who: str) -> None:
@@ -176,7 +205,15 @@ def run_o0_gain(run: Path, encoder_run: Path, data: Path) -> dict[str, float]:
 
 
 def describe(calib: dict[str, Any]) -> str:
-    return f"eps = {calib['eps_log']:.3f} (q = {calib['quantile']}), eta = {calib['eta'] * 100:.2f} cm/step"
+    text = f"eps = {calib['eps_log']:.3f} (q = {calib['quantile']}), eta = {calib['eta'] * 100:.2f} cm/step"
+    if calib.get("left_out"):
+        text += f" (held-out episodes left out: {', '.join(calib['left_out'])})"
+    tail = calib.get("tail")  # absent from runs calibrated before it was recorded
+    if tail and tail["top_share"] > 0.5:
+        text += (f" (warning: one held-out episode, {tail['top_episode']}, holds {tail['top_steps']} of the "
+                 f"{tail['steps_below']} held-out steps below eps, so eps is mostly its; look at its log rho with "
+                 "`b2m score`; `b2m calibrate density RUN --trim-episodes 1` leaves it out)")
+    return text
 
 
 def fitted_encoder(run: Path, run_cfg: dict[str, Any], encoder: Path | None = None) -> Path:
@@ -200,7 +237,7 @@ def recalibrate(cfg: CalibrateDensityConfig) -> dict[str, Any]:
 
     @torch.no_grad()
     def compute(split) -> dict[str, Any]:
-        return calibrate(net, split.valid, encode_all(encoder, split.valid), split.train, q)
+        return calibrate(net, split.valid, encode_all(encoder, split.valid), split.train, q, cfg.trim_episodes)
 
     calib = recalibrate_run(cfg.run, "density", cfg.data, {"calibration_quantile": q}, compute)
     print(f"{cfg.run}: {describe(calib)}")
