@@ -44,6 +44,8 @@ def test_run_folders_are_complete(runs):
     assert np.isfinite(calib["eps_log"]) and calib["eta"] > 0
     tail = calib["tail"]  # the held-out steps below eps, and the episode that holds the most of them
     assert 0 < tail["top_steps"] <= tail["steps_below"] and 1 <= tail["episodes_below"] <= tail["steps_below"]
+    from b2m.train.density import describe
+    assert tail["held_out_episodes"] == 1 and "warning" not in describe(calib)  # no other episode to blame it on
     grip = json.loads((runs[1] / "config.json").read_text())["calibration"]
     assert 0 < grip["gripper_threshold"] < 1 and grip["close_moments"] >= 0
     assert 0 < grip["release_threshold"] < 1 and grip["carry_frames"] >= 0
@@ -284,7 +286,7 @@ def test_eps_tail_names_the_episode_that_sets_eps(monkeypatch):
     eps = float(np.quantile(one, 0.02))
     calib.update(eps_log=eps, tail=eps_tail(one, valid, eps))
     assert calib["tail"] == {"steps_below": 4, "episodes_below": 1, "top_episode": "demo_2", "top_steps": 4,
-                             "top_share": 1.0}
+                             "top_share": 1.0, "held_out_episodes": 4}
     assert "warning: one held-out episode, demo_2, holds 4 of the 4" in describe(calib)
     # `b2m calibrate density --trim-episodes 1` leaves that episode out and takes the quantile over the others
     lr = 5.0 + np.random.default_rng(0).normal(size=200)

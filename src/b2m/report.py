@@ -7,6 +7,7 @@ from typing import Any
 
 from b2m.config import to_json_dict
 from b2m.models.checkpoint import write_json, write_text
+from b2m.train.density import eps_set_by_one_episode
 
 ROW_TITLES = {
     "nominal": "Pick-and-drop",
@@ -87,7 +88,7 @@ def write_report(out: Path, cfg, results: dict, paper: dict, diag: dict, density
                      f"{alone} | {alive} |")
     for t in density_nll:
         tail = calib[t].get("tail")  # absent from runs calibrated before it was recorded
-        if tail and tail["top_share"] > 0.5:
+        if eps_set_by_one_episode(tail):
             lines += ["", f"{t}: eps is mostly one held-out episode's: {tail['top_episode']} holds {tail['top_steps']} "
                       f"of the {tail['steps_below']} held-out steps below it (`b2m score` shows that episode's log rho)."]
     if density_diag:

@@ -123,7 +123,13 @@ def eps_tail(lr: np.ndarray, valid: FlatEpisodes, eps: float, keep: np.ndarray |
     counts = np.bincount(valid.episode_of[below], minlength=len(valid.lengths))
     top, n = int(np.argmax(counts)), int(below.sum())
     return {"steps_below": n, "episodes_below": int((counts > 0).sum()), "top_episode": valid.names[top],
-            "top_steps": int(counts[top]), "top_share": float(counts[top] / n) if n else 0.0}
+            "top_steps": int(counts[top]), "top_share": float(counts[top] / n) if n else 0.0,
+            "held_out_episodes": int(len(valid.lengths))}
+
+
+def eps_set_by_one_episode(tail: dict[str, Any] | None) -> bool:
+    """Whether one held-out episode holds more than half of the steps below eps (and there are others)."""
+    return bool(tail) and tail.get("held_out_episodes", 2) > 1 and tail["top_share"] > 0.5
 
 
 def check_demos(ds: Dataset, path: Path, image_size: int, who: str) -> None:
@@ -209,7 +215,7 @@ def describe(calib: dict[str, Any]) -> str:
     if calib.get("left_out"):
         text += f" (held-out episodes left out: {', '.join(calib['left_out'])})"
     tail = calib.get("tail")  # absent from runs calibrated before it was recorded
-    if tail and tail["top_share"] > 0.5:
+    if eps_set_by_one_episode(tail):
         text += (f" (warning: one held-out episode, {tail['top_episode']}, holds {tail['top_steps']} of the "
                  f"{tail['steps_below']} held-out steps below eps, so eps is mostly its; look at its log rho with "
                  "`b2m score`; `b2m calibrate density RUN --trim-episodes 1` leaves it out)")
