@@ -4,7 +4,7 @@
 #   bash benchmarks/eps_trim_cells.sh [SEEDS...]
 # eps is each density's `eps_log_without_top1_episode` in EPS_TAIL (default benchmarks/results/eps-tail-amd-avx2.json,
 # written by `python benchmarks/eps_tail.py --runs results/runs/density-* results-seed1/runs/density-*`), passed as
-# `--eps` (`b2m calibrate density RUN --trim-episodes 1` computes the same value into the run itself). On evaluation
+# `--eps` (`b2m calibrate density RUN --trim-episodes 1` computes it into the run itself, equal to 1e-6). On evaluation
 # seeds 7 8 9 (default), 100 episodes each, `BC+R debounced` (--blend tangent --gate-persist 3 --gate-release 3)
 # unless a name says the paper's method; JSONs in <results>/eps-tail/, existing ones kept:
 # - results-seed1 (the `b2m reproduce --seed 1` models): its pick-and-drop BC behind its encoder's densities of
