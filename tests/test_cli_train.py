@@ -777,6 +777,7 @@ def test_diagnose_density_measures_what_training_measured(runs, tiny_demos, tiny
     assert d["o0"] == metrics["o0"]
     assert d["valid_nll"] == pytest.approx(metrics["best_valid"], abs=1e-4)
     assert d["eps_here"] == pytest.approx(cfg["calibration"]["eps_log"], abs=1e-4)
+    assert d["eps_tail_here"]["steps_below"] == cfg["calibration"]["tail"]["steps_below"]
     (t,) = d["trunk"]
     assert len(t["dead"]) == len(t["channels"]) == 6 and t["channels"][-1] == cfg["model"]["hidden"]
     assert all(0 <= k <= c for k, c in zip(t["dead"], t["channels"])) and t["fc1_std_over_o0"] >= 0
