@@ -7,7 +7,7 @@ from typing import Any
 
 from b2m.config import to_json_dict
 from b2m.models.checkpoint import write_json, write_text
-from b2m.train.density import eps_set_by_one_episode
+from b2m.train.density import one_episode_note
 
 ROW_TITLES = {
     "nominal": "Pick-and-drop",
@@ -87,10 +87,9 @@ def write_report(out: Path, cfg, results: dict, paper: dict, diag: dict, density
         lines.append(f"| {t} | {nll:.3f} | {calib[t]['eps_log']:.3f} | {calib[t]['eta']:.4f} | {gain} | {auroc} | "
                      f"{alone} | {alive} |")
     for t in density_nll:
-        tail = calib[t].get("tail")  # absent from runs calibrated before it was recorded
-        if eps_set_by_one_episode(tail):
-            lines += ["", f"{t}: eps is mostly one held-out episode's: {tail['top_episode']} holds {tail['top_steps']} "
-                      f"of the {tail['steps_below']} held-out steps below it (`b2m score` shows that episode's log rho)."]
+        note = one_episode_note(calib[t].get("tail"))  # no tail: a run calibrated before it was recorded
+        if note:
+            lines += ["", f"{t}: {note}."]
     if density_diag:
         lines += ["", "From `b2m diagnose density` (`diagnostics/density-<task>/diagnostics.json`): the AUROC of "
                   "log rho for held-out demonstration states against the same states displaced 5-15 cm, recovery "

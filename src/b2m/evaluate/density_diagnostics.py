@@ -33,7 +33,7 @@ from b2m.models.checkpoint import read_run_config, write_json
 from b2m.models.density import DensityEnsemble, DensityNet
 from b2m.recovery import load_recovery
 from b2m.train.common import check_run_data, run_data_path, set_threads
-from b2m.train.density import check_demos, eps_set_by_one_episode, eps_tail, fitted_encoder, o0_scores, summarise_o0
+from b2m.train.density import check_demos, eps_tail, fitted_encoder, one_episode_note, o0_scores, summarise_o0
 from b2m.train.diagnostics import ChannelWatch
 from b2m.train.encoder import encode_all
 from b2m.viz import plots
@@ -130,10 +130,8 @@ def summary(r: dict[str, Any]) -> str:
                 f"({r['eps_here']:.3f} on this data)" if r["eps_here"] is not None else ""),
              f"  reads o_0: {o0['o0_gain_nats_median']:+.2f} nats over another episode's first image "
              f"(lower with the other image for {o0['swapped_lower']:.0%} of pairs; about 0: it ignores o_0)"]
-    tail = r.get("eps_tail_here")
-    if eps_set_by_one_episode(tail):
-        lines.append(f"  eps is mostly one held-out episode's: {tail['top_episode']} holds {tail['top_steps']} of the "
-                     f"{tail['steps_below']} steps below it (`b2m calibrate density RUN --trim-episodes 1` leaves it out)")
+    if note := one_episode_note(r.get("eps_tail_here")):
+        lines.append(f"  {note}")
     for k, m in enumerate(t):
         who = f"member {k} " if len(t) > 1 else ""
         lines.append(f"  {who}trunk dead channels {m['dead']} of {m['channels']}; first FC's std over the "

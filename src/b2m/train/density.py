@@ -127,9 +127,14 @@ def eps_tail(lr: np.ndarray, valid: FlatEpisodes, eps: float, keep: np.ndarray |
             "held_out_episodes": int(len(valid.lengths))}
 
 
-def eps_set_by_one_episode(tail: dict[str, Any] | None) -> bool:
-    """Whether one held-out episode holds more than half of the steps below eps (and there are others)."""
-    return bool(tail) and tail.get("held_out_episodes", 2) > 1 and tail["top_share"] > 0.5
+def one_episode_note(tail: dict[str, Any] | None) -> str | None:
+    """What training, `results.md` and `b2m diagnose density` say when one of two or more held-out episodes holds
+    more than half of the steps below eps (an :func:`eps_tail`); None otherwise."""
+    if not tail or tail.get("held_out_episodes", 2) < 2 or tail["top_share"] <= 0.5:
+        return None
+    return (f"one held-out episode, {tail['top_episode']}, holds {tail['top_steps']} of the {tail['steps_below']} "
+            "held-out steps below eps, so eps is mostly its; look at its log rho with `b2m score`, or leave it out "
+            "with `b2m calibrate density RUN --trim-episodes 1`")
 
 
 def check_demos(ds: Dataset, path: Path, image_size: int, who: str) -> None:
@@ -214,12 +219,8 @@ def describe(calib: dict[str, Any]) -> str:
     text = f"eps = {calib['eps_log']:.3f} (q = {calib['quantile']}), eta = {calib['eta'] * 100:.2f} cm/step"
     if calib.get("left_out"):
         text += f" (held-out episodes left out: {', '.join(calib['left_out'])})"
-    tail = calib.get("tail")  # absent from runs calibrated before it was recorded
-    if eps_set_by_one_episode(tail):
-        text += (f" (warning: one held-out episode, {tail['top_episode']}, holds {tail['top_steps']} of the "
-                 f"{tail['steps_below']} held-out steps below eps, so eps is mostly its; look at its log rho with "
-                 "`b2m score`; `b2m calibrate density RUN --trim-episodes 1` leaves it out)")
-    return text
+    note = one_episode_note(calib.get("tail"))  # no tail: a run calibrated before it was recorded
+    return text + (f" (warning: {note})" if note else "")
 
 
 def fitted_encoder(run: Path, run_cfg: dict[str, Any], encoder: Path | None = None) -> Path:
