@@ -3,6 +3,9 @@
     python benchmarks/eps_trim_rule.py --results results results-seed1 --seeds 10 11 12 \
         --out benchmarks/results/eps-trim-rule-amd-avx2
 
+(on 2026-12-25 the first three cells were measured that way; the seed-1 set's nine with ``--results results-seed1
+--out benchmarks/results/eps-trim-rule-amd-avx2-seed1``).
+
 The rule, stated on 2026-12-24 from evaluation seeds 7-9 (docs/results.md, "Where eps comes from"):
 where training warns that one of two or more held-out episodes holds more than half of the
 held-out steps below eps (:func:`b2m.train.density.one_episode_note` on the run's
