@@ -91,10 +91,6 @@ def evaluate(b2m: str, out: Path, task: str, results: Path, cond: str, seed: int
     return [bool(json.loads(line)[key]) for line in out.with_suffix(".jsonl").read_text().splitlines()]
 
 
-def p_text(p: float) -> str:
-    return f"{p:.3f}" if p >= 0.001 else f"{p:.1e}"  # 0.000 would read as a certainty
-
-
 def pooled(wins: list[bool]) -> dict:
     k, n = sum(wins), len(wins)
     lo, hi = wilson(k, n)
@@ -144,7 +140,7 @@ def main() -> None:
                 lines.append(
                     f"| {run} | {r['eps_calibrated']:.2f} -> {r['eps_trimmed']:.2f} ({', '.join(r['left_out'])}) | "
                     f"{task} {cond}, {row} | {pct['bc']:.1f} | {pct['calibrated']:.1f} | {pct['trimmed']:.1f} | "
-                    f"{pct['trimmed'] - pct['calibrated']:+.1f} | {only_c} / {only_t}, p {p_text(r['mcnemar_p'])} |")
+                    f"{pct['trimmed'] - pct['calibrated']:+.1f} | {only_c} / {only_t}, p {r['mcnemar_p']:.2g} |")
                 print(lines[-1], flush=True)
                 # after every cell, so that a stopped run keeps the cells it finished
                 args.out.parent.mkdir(parents=True, exist_ok=True)
