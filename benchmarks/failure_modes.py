@@ -31,7 +31,9 @@ Every episode that closes also keeps the tip's offset from the cylinder (horizon
 over the last 5 steps into its first close (``pre_close_xy_cm``, ``pre_close_z_cm``), and the summary their
 step-by-step medians for near misses and drops: whether a near miss closed while still closing in or beside it.
 It also keeps that close's final descent (``descent_xy_cm``): the horizontal offset at the tip's last step above
-6 cm before the close, and where the tip first came below 5 and 3 cm, with the steps from that top to the close.
+6 cm before the close, and where the tip first came below 5 and 3 cm, with the steps from that top to the close,
+and the side the tip came in from into that close (``approach_angle_deg``: the cylinder-to-tip direction at the tip's
+last step 4 cm or more away, against that direction at the episode's first step; the summary splits at 60 degrees).
 ``--carry``: the push with the object in hand of `benchmarks/carry_push.sh` (begun 5 steps after
 the first grasp, gripper held closed); ``--quadrant 2``: theta ~ U[pi/2, pi), away from the bin. Writes ``benchmarks/results/failures-<policy>-<condition>-seed<seed>.json``.
 """
@@ -56,6 +58,8 @@ ON_TABLE_Z = 0.04  # m: a released cylinder's centre above this rests on somethi
 TOP_Z = 0.06  # m: the tip's last step above this before the first close is where its final descent starts
 DESCENT_Z = (0.05, 0.03)  # m: tip heights at which that descent's horizontal offset is read
 START_BINS_CM = (0.0, 1.0, 1.5, 2.0, 3.0, float("inf"))  # the descents' offsets at their top, binned in the summary
+APPROACH_R = 0.04  # m: the side a descent comes from is read at the tip's last step this far (horizontally) from the cylinder
+START_SIDE_DEG = 60.0  # an approach within this of the direction of the tip's start is "from the start side"
 
 
 def _episode(i: int) -> dict:
@@ -86,6 +90,7 @@ def classify(rec: dict, steps: list[dict]) -> dict:
         out["pre_close_xy_cm"] = [round(float(np.linalg.norm(r[:2])), 3) for r in path]
         out["pre_close_z_cm"] = [round(float(r[2]), 3) for r in path]
         out.update(_descent(steps[: i + 1]))
+        out.update(_approach(steps[: i + 1]))
     if steps and steps[0]["rho_bar"] is not None:  # BC+R: how long recovery had the larger share, and where it closed
         out["steps_rho_bar_below_half"] = sum(s["rho_bar"] < 0.5 for s in steps)
         out["first_close_rho_bar"] = closes[0]["rho_bar"] if closes else None
@@ -129,6 +134,19 @@ def _descent(steps: list[dict]) -> dict:
         k = next((k for k in range(top, len(steps)) if steps[k]["ee"][2] < z), None)
         xy.append(None if k is None else round(float(np.linalg.norm(steps[k]["rel"][:2])) * 100, 3))
     return {"descent_xy_cm": xy, "descent_steps": len(steps) - 1 - top}
+
+
+def _approach(steps: list[dict]) -> dict:
+    """The side the tip came in from into its first close (the last of ``steps``): the angle (degrees) between the
+    cylinder-to-tip direction at the last step at least APPROACH_R away horizontally, and that direction at the
+    episode's first step (the way the demonstrations come in). Nothing if the tip was never that far away."""
+    k = max((k for k, st in enumerate(steps) if np.linalg.norm(st["rel"][:2]) >= APPROACH_R), default=None)
+    if k is None:
+        return {}
+    u, u0 = steps[k]["rel"][:2], steps[0]["rel"][:2]
+    cos = float(np.dot(u, u0) / (np.linalg.norm(u) * np.linalg.norm(u0) + 1e-12))
+    return {"approach_angle_deg": round(float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))), 2),
+            "approach_steps_before_close": len(steps) - 1 - k}
 
 
 def _since_handback(steps: list[dict], t: int) -> int | None:
@@ -206,6 +224,18 @@ def summarize(eps: list[dict]) -> dict:
             bins[f"{lo:g}-{hi:g} cm"] = {"descents": len(inbin), "drop": drop, "closed near": near,
                                          "other": len(inbin) - drop - near}
         s["descent_start_xy_cm_bins"] = bins
+    sides: dict[str, dict] = {}
+    for side, pick in ((f"start side (< {START_SIDE_DEG:g} deg)", lambda a: a < START_SIDE_DEG),
+                       ("other sides", lambda a: a >= START_SIDE_DEG)):
+        group = [e for e in eps if "approach_angle_deg" in e and pick(e["approach_angle_deg"])]
+        if group:  # the lining-up prediction in closed loop: does a close come in from another side lined up less?
+            sides[side] = {"closes": len(group), "grasp": sum(bool(e["grasp"]) for e in group),
+                           "drop": sum(e["outcome"] == "drop" for e in group),
+                           "closed near": sum(e["outcome"] == "closed near the object, off it" for e in group),
+                           "close_offset_xy_cm_median": round(float(np.median([e["close_offset_xy_cm"] for e in group])), 3),
+                           "first_close_step_median": float(np.median([e["first_close_step"] for e in group]))}
+    if sides:
+        s["first_close_by_approach_side"] = sides
     below = [e["steps_rho_bar_below_half"] for e in eps if "steps_rho_bar_below_half" in e]
     if below:
         s["steps_rho_bar_below_half_mean"] = float(np.mean(below))

@@ -1,0 +1,78 @@
+"""Which side each first close comes in from, and what comes of it: the lining-up prediction in closed loop.
+
+    python benchmarks/approach_side.py --out benchmarks/results/approach-side-amd-avx2 \
+        --rows "BC=benchmarks/results/failures-bc-pick-and-drop-bc-perturbed-seed[0-2]-amd-avx2-side.json" \
+               "BC+R debounced=benchmarks/results/failures-bc-pick-and-drop-bcr-perturbed-seed[0-2]-tangent-p3-r3-amd-avx2-side.json"
+
+Reads the episodes of `failure_modes.py` outputs (each row: a glob of files, e.g. one per evaluation seed,
+pooled) and splits the episodes that close at all by ``approach_angle_deg``: the cylinder-to-tip direction at the
+tip's last step 4 cm or more away before its first close, against that direction at the episode's first step (the
+way the demonstrations come in). Below ``--start-side-deg`` (60, as in the open-loop probe of
+`descent_probe.py`) a close comes "from the start side". For each side: closes, grasps, drops, the median
+horizontal offset from the cylinder at the close and the median step of the close; and the same for the closes
+before ``--before-step``, so that sides are compared at the same time left for the carry.
+Writes ``--out`` .json and .md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+from pathlib import Path
+
+import numpy as np
+
+from b2m.models.checkpoint import write_json, write_text
+
+
+def side_stats(eps: list[dict]) -> dict:
+    return {"closes": len(eps), "grasp": sum(bool(e["grasp"]) for e in eps), "drop": sum(bool(e["drop"]) for e in eps),
+            "close_offset_xy_cm_median": float(np.median([e["close_offset_xy_cm"] for e in eps])) if eps else None,
+            "first_close_step_median": float(np.median([e["first_close_step"] for e in eps])) if eps else None}
+
+
+def cell(s: dict) -> str:
+    if not s["closes"]:
+        return "0 | - | - | - | -"
+    return (f"{s['closes']} | {s['grasp']} ({100 * s['grasp'] / s['closes']:.0f}%) | {s['drop']} "
+            f"({100 * s['drop'] / s['closes']:.0f}%) | {s['close_offset_xy_cm_median']:.2f} | "
+            f"{s['first_close_step_median']:g}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--rows", nargs="+", required=True, metavar="NAME=GLOB", help="a row name and its files")
+    ap.add_argument("--start-side-deg", type=float, default=60.0)
+    ap.add_argument("--before-step", type=int, default=75)
+    ap.add_argument("--out", type=Path, required=True)
+    a = ap.parse_args()
+    rows, lines = [], []
+    head = ("| row | episodes | side | closes | grasp | drop | close offset, median (cm) | close step, median | "
+            f"closes before step {a.before_step} | grasp | drop | offset (cm) | step |")
+    lines += [head, "|" + "---|" * (head.count("|") - 1)]
+    for spec in a.rows:
+        name, pattern = spec.split("=", 1)
+        files = sorted(glob.glob(pattern))
+        if not files:
+            raise SystemExit(f"{name}: no file matches {pattern}; run benchmarks/failure_modes.py first")
+        eps = [e for f in files for e in json.loads(Path(f).read_text())["episodes"]]
+        closing = [e for e in eps if "approach_angle_deg" in e]
+        sides = {"start side": [e for e in closing if e["approach_angle_deg"] < a.start_side_deg],
+                 "other sides": [e for e in closing if e["approach_angle_deg"] >= a.start_side_deg]}
+        row = {"row": name, "files": files, "episodes": len(eps), "drops": sum(bool(e["drop"]) for e in eps),
+               "sides": {k: {"all": side_stats(v), f"before_step_{a.before_step}":
+                             side_stats([e for e in v if e["first_close_step"] < a.before_step])}
+                         for k, v in sides.items()}}
+        rows.append(row)
+        for k, v in row["sides"].items():
+            lines.append(f"| {name} | {len(eps)} | {k} | {cell(v['all'])} | {cell(v[f'before_step_{a.before_step}'])} |")
+            print(lines[-1])
+    write_json(a.out.with_suffix(".json"), {"start_side_deg": a.start_side_deg, "before_step": a.before_step,
+                                            "rows": rows})
+    write_text(a.out.with_suffix(".md"), "\n".join(lines) + "\n")
+    print(f"wrote {a.out.with_suffix('.json')} and .md")
+
+
+if __name__ == "__main__":
+    main()
