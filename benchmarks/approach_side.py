@@ -10,7 +10,8 @@ tip's last step 4 cm or more away before its first close, against that direction
 way the demonstrations come in). Below ``--start-side-deg`` (60, as in the open-loop probe of
 `descent_probe.py`) a close comes "from the start side". For each side: closes, grasps, drops, the median
 horizontal offset from the cylinder at the close and the median step of the close; and the same for the closes
-before ``--before-step``, so that sides are compared at the same time left for the carry.
+before ``--before-step``, so that sides are compared at the same time left for the carry. A second table gives
+drops per close in bins of the angle (``--angle-bins``, degrees).
 Writes ``--out`` .json and .md.
 """
 
@@ -45,6 +46,8 @@ def main() -> None:
     ap.add_argument("--rows", nargs="+", required=True, metavar="NAME=GLOB", help="a row name and its files")
     ap.add_argument("--start-side-deg", type=float, default=60.0)
     ap.add_argument("--before-step", type=int, default=75)
+    ap.add_argument("--angle-bins", type=float, nargs="+", default=[0, 30, 60, 90, 120, 180.01],
+                    help="edges of the angle bins of the second table (degrees)")
     ap.add_argument("--out", type=Path, required=True)
     a = ap.parse_args()
     rows, lines = [], []
@@ -64,12 +67,23 @@ def main() -> None:
                "sides": {k: {"all": side_stats(v), f"before_step_{a.before_step}":
                              side_stats([e for e in v if e["first_close_step"] < a.before_step])}
                          for k, v in sides.items()}}
+        edges = a.angle_bins
+        row["by_angle"] = {f"{lo:g}-{min(hi, 180):g}": {"closes": len(g), "drop": sum(bool(e["drop"]) for e in g)}
+                           for lo, hi in zip(edges[:-1], edges[1:])
+                           for g in [[e for e in closing if lo <= e["approach_angle_deg"] < hi]]}
         rows.append(row)
         for k, v in row["sides"].items():
             lines.append(f"| {name} | {len(eps)} | {k} | {cell(v['all'])} | {cell(v[f'before_step_{a.before_step}'])} |")
             print(lines[-1])
+    bins = list(rows[0]["by_angle"])
+    lines += ["", "Drops per close, by the angle (degrees) the close came in at:", "",
+              "| row | " + " | ".join(bins) + " |", "|---|" + "---|" * len(bins)]
+    for row in rows:
+        lines.append(f"| {row['row']} | " + " | ".join(f"{v['drop']} of {v['closes']}" for v in row["by_angle"].values())
+                     + " |")
+        print(lines[-1])
     write_json(a.out.with_suffix(".json"), {"start_side_deg": a.start_side_deg, "before_step": a.before_step,
-                                            "rows": rows})
+                                            "angle_bins": a.angle_bins, "rows": rows})
     write_text(a.out.with_suffix(".md"), "\n".join(lines) + "\n")
     print(f"wrote {a.out.with_suffix('.json')} and .md")
 

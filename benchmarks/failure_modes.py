@@ -33,7 +33,7 @@ step-by-step medians for near misses and drops: whether a near miss closed while
 It also keeps that close's final descent (``descent_xy_cm``): the horizontal offset at the tip's last step above
 6 cm before the close, and where the tip first came below 5 and 3 cm, with the steps from that top to the close,
 and the side the tip came in from into that close (``approach_angle_deg``: the cylinder-to-tip direction at the tip's
-last step 4 cm or more away, against that direction at the episode's first step; the summary splits at 60 degrees).
+last step 4 cm or more away, against that direction at the episode's first step; `approach_side.py` splits by it).
 ``--carry``: the push with the object in hand of `benchmarks/carry_push.sh` (begun 5 steps after
 the first grasp, gripper held closed); ``--quadrant 2``: theta ~ U[pi/2, pi), away from the bin. Writes ``benchmarks/results/failures-<policy>-<condition>-seed<seed>.json``.
 """
@@ -58,8 +58,7 @@ ON_TABLE_Z = 0.04  # m: a released cylinder's centre above this rests on somethi
 TOP_Z = 0.06  # m: the tip's last step above this before the first close is where its final descent starts
 DESCENT_Z = (0.05, 0.03)  # m: tip heights at which that descent's horizontal offset is read
 START_BINS_CM = (0.0, 1.0, 1.5, 2.0, 3.0, float("inf"))  # the descents' offsets at their top, binned in the summary
-APPROACH_R = 0.04  # m: the side a descent comes from is read at the tip's last step this far (horizontally) from the cylinder
-START_SIDE_DEG = 60.0  # an approach within this of the direction of the tip's start is "from the start side"
+APPROACH_R = 0.04  # m: the side a close comes in from is read at the tip's last step this far (horizontally) from the cylinder
 
 
 def _episode(i: int) -> dict:
@@ -224,18 +223,6 @@ def summarize(eps: list[dict]) -> dict:
             bins[f"{lo:g}-{hi:g} cm"] = {"descents": len(inbin), "drop": drop, "closed near": near,
                                          "other": len(inbin) - drop - near}
         s["descent_start_xy_cm_bins"] = bins
-    sides: dict[str, dict] = {}
-    for side, pick in ((f"start side (< {START_SIDE_DEG:g} deg)", lambda a: a < START_SIDE_DEG),
-                       ("other sides", lambda a: a >= START_SIDE_DEG)):
-        group = [e for e in eps if "approach_angle_deg" in e and pick(e["approach_angle_deg"])]
-        if group:  # the lining-up prediction in closed loop: does a close come in from another side lined up less?
-            sides[side] = {"closes": len(group), "grasp": sum(bool(e["grasp"]) for e in group),
-                           "drop": sum(e["outcome"] == "drop" for e in group),
-                           "closed near": sum(e["outcome"] == "closed near the object, off it" for e in group),
-                           "close_offset_xy_cm_median": round(float(np.median([e["close_offset_xy_cm"] for e in group])), 3),
-                           "first_close_step_median": float(np.median([e["first_close_step"] for e in group]))}
-    if sides:
-        s["first_close_by_approach_side"] = sides
     below = [e["steps_rho_bar_below_half"] for e in eps if "steps_rho_bar_below_half" in e]
     if below:
         s["steps_rho_bar_below_half_mean"] = float(np.mean(below))
