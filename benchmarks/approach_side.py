@@ -11,7 +11,8 @@ way the demonstrations come in). Below ``--start-side-deg`` (60, as in the open-
 `descent_probe.py`) a close comes "from the start side". For each side: closes, grasps, drops, the median
 horizontal offset from the cylinder at the close and the median step of the close; and the same for the closes
 before ``--before-step``, so that sides are compared at the same time left for the carry. A second table gives
-drops per close in bins of the angle (``--angle-bins``, degrees).
+drops per close in bins of the angle (``--angle-bins``, degrees; ``--signed``: of the signed angle, positive
+counter-clockwise seen from above, from the start's side).
 Writes ``--out`` .json and .md.
 """
 
@@ -46,8 +47,12 @@ def main() -> None:
     ap.add_argument("--rows", nargs="+", required=True, metavar="NAME=GLOB", help="a row name and its files")
     ap.add_argument("--start-side-deg", type=float, default=60.0)
     ap.add_argument("--before-step", type=int, default=75)
-    ap.add_argument("--angle-bins", type=float, nargs="+", default=[0, 30, 60, 90, 120, 180.01],
-                    help="edges of the angle bins of the second table (degrees)")
+    ap.add_argument("--angle-bins", type=float, nargs="+", default=None,
+                    help="edges of the angle bins of the second table (degrees; default 0 30 60 90 120 180, and "
+                         "-180 -120 -60 -30 0 30 60 120 180 with --signed)")
+    ap.add_argument("--signed", action="store_true",
+                    help="bin the second table by approach_angle_signed_deg (positive: counter-clockwise seen from "
+                         "above, from the start's side), which failure_modes.py records since 2026-12-25")
     ap.add_argument("--out", type=Path, required=True)
     a = ap.parse_args()
     rows, lines = [], []
@@ -67,23 +72,27 @@ def main() -> None:
                "sides": {k: {"all": side_stats(v), f"before_step_{a.before_step}":
                              side_stats([e for e in v if e["first_close_step"] < a.before_step])}
                          for k, v in sides.items()}}
-        edges = a.angle_bins
-        row["by_angle"] = {f"{lo:g}-{min(hi, 180):g}": {"closes": len(g), "drop": sum(bool(e["drop"]) for e in g)}
-                           for lo, hi in zip(edges[:-1], edges[1:])
-                           for g in [[e for e in closing if lo <= e["approach_angle_deg"] < hi]]}
+        key = "approach_angle_signed_deg" if a.signed else "approach_angle_deg"
+        if any(key not in e for e in closing):
+            raise SystemExit(f"{name}: some episodes have no {key}; rerun benchmarks/failure_modes.py for them")
+        edges = list(a.angle_bins or ([-180, -120, -60, -30, 0, 30, 60, 120, 180] if a.signed else
+                                      [0, 30, 60, 90, 120, 180]))
+        row["by_angle"] = {f"{lo:g} to {hi:g}": {"closes": len(g), "drop": sum(bool(e["drop"]) for e in g)}
+                           for i, (lo, hi) in enumerate(zip(edges[:-1], edges[1:]))
+                           for g in [[e for e in closing if lo <= e[key] < hi or (i == len(edges) - 2 and e[key] == hi)]]}
         rows.append(row)
         for k, v in row["sides"].items():
             lines.append(f"| {name} | {len(eps)} | {k} | {cell(v['all'])} | {cell(v[f'before_step_{a.before_step}'])} |")
             print(lines[-1])
     bins = list(rows[0]["by_angle"])
-    lines += ["", "Drops per close, by the angle (degrees) the close came in at:", "",
+    lines += ["", "Drops per close, by the " + ("signed " if a.signed else "") + "angle (degrees) the close came in at:", "",
               "| row | " + " | ".join(bins) + " |", "|---|" + "---|" * len(bins)]
     for row in rows:
         lines.append(f"| {row['row']} | " + " | ".join(f"{v['drop']} of {v['closes']}" for v in row["by_angle"].values())
                      + " |")
         print(lines[-1])
     write_json(a.out.with_suffix(".json"), {"start_side_deg": a.start_side_deg, "before_step": a.before_step,
-                                            "angle_bins": a.angle_bins, "rows": rows})
+                                            "signed": a.signed, "rows": rows})
     write_text(a.out.with_suffix(".md"), "\n".join(lines) + "\n")
     print(f"wrote {a.out.with_suffix('.json')} and .md")
 

@@ -33,7 +33,8 @@ step-by-step medians for near misses and drops: whether a near miss closed while
 It also keeps that close's final descent (``descent_xy_cm``): the horizontal offset at the tip's last step above
 6 cm before the close, and where the tip first came below 5 and 3 cm, with the steps from that top to the close,
 and the side the tip came in from into that close (``approach_angle_deg``: the cylinder-to-tip direction at the tip's
-last step 4 cm or more away, against that direction at the episode's first step; `approach_side.py` splits by it).
+last step 4 cm or more away, against that direction at the episode's first step; ``approach_angle_signed_deg`` the
+same, positive counter-clockwise seen from above; `approach_side.py` splits by them).
 ``--carry``: the push with the object in hand of `benchmarks/carry_push.sh` (begun 5 steps after
 the first grasp, gripper held closed); ``--quadrant 2``: theta ~ U[pi/2, pi), away from the bin. Writes ``benchmarks/results/failures-<policy>-<condition>-seed<seed>.json``.
 """
@@ -144,7 +145,9 @@ def _approach(steps: list[dict]) -> dict:
         return {}
     u, u0 = steps[k]["rel"][:2], steps[0]["rel"][:2]
     cos = float(np.dot(u, u0) / (np.linalg.norm(u) * np.linalg.norm(u0) + 1e-12))
-    return {"approach_angle_deg": round(float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))), 2),
+    angle = float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+    turn = 1.0 if u0[0] * u[1] - u0[1] * u[0] >= 0 else -1.0  # counter-clockwise (seen from above) from the start's side
+    return {"approach_angle_deg": round(angle, 2), "approach_angle_signed_deg": round(turn * angle, 2),
             "approach_steps_before_close": len(steps) - 1 - k}
 
 
