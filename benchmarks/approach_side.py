@@ -60,6 +60,8 @@ def main() -> None:
             f"closes before step {a.before_step} | grasp | drop | offset (cm) | step |")
     lines += [head, "|" + "---|" * (head.count("|") - 1)]
     for spec in a.rows:
+        if "=" not in spec:
+            raise SystemExit(f"--rows {spec!r}: expected NAME=GLOB, e.g. \"BC=benchmarks/results/failures-...-seed[0-2]-....json\"")
         name, pattern = spec.split("=", 1)
         files = sorted(glob.glob(pattern))
         if not files:
