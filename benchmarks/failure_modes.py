@@ -34,7 +34,8 @@ It also keeps that close's final descent (``descent_xy_cm``): the horizontal off
 6 cm before the close, and where the tip first came below 5 and 3 cm, with the steps from that top to the close,
 and the side the tip came in from into that close (``approach_angle_deg``: the cylinder-to-tip direction at the tip's
 last step 4 cm or more away, against that direction at the episode's first step; ``approach_angle_signed_deg`` the
-same, positive counter-clockwise seen from above; `approach_side.py` splits by them).
+same, positive counter-clockwise seen from above; ``approach_world_deg`` the direction itself, from the world's +x
+axis; `approach_side.py` splits by them).
 ``--carry``: the push with the object in hand of `benchmarks/carry_push.sh` (begun 5 steps after
 the first grasp, gripper held closed); ``--quadrant 2``: theta ~ U[pi/2, pi), away from the bin. Writes ``benchmarks/results/failures-<policy>-<condition>-seed<seed>.json``.
 """
@@ -148,6 +149,7 @@ def _approach(steps: list[dict]) -> dict:
     angle = float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
     turn = 1.0 if u0[0] * u[1] - u0[1] * u[0] >= 0 else -1.0  # counter-clockwise (seen from above) from the start's side
     return {"approach_angle_deg": round(angle, 2), "approach_angle_signed_deg": round(turn * angle, 2),
+            "approach_world_deg": round(float(np.degrees(np.arctan2(u[1], u[0]))), 2),  # from +x, counter-clockwise
             "approach_steps_before_close": len(steps) - 1 - k}
 
 
