@@ -29,7 +29,7 @@ import numpy as np
 
 from b2m.data import open_dataset
 from b2m.models.checkpoint import write_json, write_text
-from failure_modes import APPROACH_R
+from failure_modes import APPROACH_R, approach_index
 
 
 def side_stats(eps: list[dict]) -> dict:
@@ -39,8 +39,8 @@ def side_stats(eps: list[dict]) -> dict:
 
 
 def demo_fan(data: Path) -> dict:
-    """The world directions the train demonstrations come in from, read as ``failure_modes.py`` reads a close: the
-    cylinder-to-tip direction at the tip's last step at least APPROACH_R away before the first close command.
+    """The world directions the train demonstrations come in from, read as ``failure_modes.py`` reads a close
+    (:func:`approach_index` up to the first close command).
     Angles are taken about their circular mean, so that a fan across +-180 degrees is not split."""
     with open_dataset(data) as ds:
         angles = []
@@ -48,10 +48,10 @@ def demo_fan(data: Path) -> dict:
             closes = np.flatnonzero(ep.actions[:, 3] >= 0.5)
             if not len(closes):
                 continue
-            rel = (ep.ee_pos - ep.object_pos)[: closes[0] + 1, :2]  # (T, 2)
-            far = np.flatnonzero(np.linalg.norm(rel, axis=1) >= APPROACH_R)
-            if len(far):
-                angles.append(np.arctan2(rel[far[-1], 1], rel[far[-1], 0]))
+            rel = (ep.ee_pos - ep.object_pos)[: closes[0] + 1, :2]  # (T, 2), up to the first close
+            k = approach_index(rel)
+            if k is not None:
+                angles.append(np.arctan2(rel[k, 1], rel[k, 0]))
     if not angles:
         raise SystemExit(f"{data}: no train demonstration closes {100 * APPROACH_R:g} cm or more from where it came in")
     mean = float(np.angle(np.mean(np.exp(1j * np.array(angles)))))

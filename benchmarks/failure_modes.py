@@ -137,18 +137,24 @@ def _descent(steps: list[dict]) -> dict:
     return {"descent_xy_cm": xy, "descent_steps": len(steps) - 1 - top}
 
 
+def approach_index(rel_xy: np.ndarray) -> int | None:
+    """Index of the last row of ``rel_xy`` (T, 2), tip minus cylinder in m, at least APPROACH_R from the cylinder:
+    where the side a close comes in from is read. None if the tip was never that far away."""
+    far = np.flatnonzero(np.linalg.norm(rel_xy, axis=1) >= APPROACH_R)
+    return int(far[-1]) if len(far) else None
+
+
 def _approach(steps: list[dict]) -> dict:
     """The side the tip came in from into its first close (the last of ``steps``): the angle (degrees) between the
-    cylinder-to-tip direction at the last step at least APPROACH_R away horizontally, and that direction at the
-    episode's first step (the way the demonstrations come in). Nothing if the tip was never that far away."""
-    k = max((k for k, st in enumerate(steps) if np.linalg.norm(st["rel"][:2]) >= APPROACH_R), default=None)
+    cylinder-to-tip direction at :func:`approach_index` and that direction at the episode's first step (the way the
+    demonstrations come in), unsigned and signed (positive counter-clockwise seen from above), and the direction
+    itself in the world. Nothing if the tip was never APPROACH_R away."""
+    k = approach_index(np.array([st["rel"][:2] for st in steps]))
     if k is None:
         return {}
     u, u0 = steps[k]["rel"][:2], steps[0]["rel"][:2]
-    cos = float(np.dot(u, u0) / (np.linalg.norm(u) * np.linalg.norm(u0) + 1e-12))
-    angle = float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
-    turn = 1.0 if u0[0] * u[1] - u0[1] * u[0] >= 0 else -1.0  # counter-clockwise (seen from above) from the start's side
-    return {"approach_angle_deg": round(angle, 2), "approach_angle_signed_deg": round(turn * angle, 2),
+    signed = float(np.degrees(np.arctan2(u0[0] * u[1] - u0[1] * u[0], np.dot(u0, u))))
+    return {"approach_angle_deg": round(abs(signed), 2), "approach_angle_signed_deg": round(signed, 2),
             "approach_world_deg": round(float(np.degrees(np.arctan2(u[1], u[0]))), 2),  # from +x, counter-clockwise
             "approach_steps_before_close": len(steps) - 1 - k}
 
