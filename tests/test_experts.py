@@ -91,3 +91,39 @@ def test_every_task_has_a_demonstrator():
     from b2m.envs import TASKS
 
     assert set(EXPERTS) == set(TASKS)
+
+
+def _way_in_deg(ep) -> float:
+    """Signed angle between the cylinder-to-tip direction at home and at the last step 4 cm or more out before the close."""
+    close = int(np.argmax(ep["actions"][:, 3] >= 0.5))
+    d = ep["states/ee_pos"][:close, :2] - ep["states/object_pos"][0, :2]
+    h, v = d[0], d[np.flatnonzero(np.linalg.norm(d, axis=1) >= 0.04)[-1]]
+    return float(np.degrees(np.arctan2(h[0] * v[1] - h[1] * v[0], h @ v)))
+
+
+def test_via_radius_comes_in_from_every_side_and_zero_keeps_the_paper_demonstrations():
+    env = make_env("pick-and-drop")
+    plain, _ = record_episode(env, make_expert("pick-and-drop", seed=2), 2)
+    zero, _ = record_episode(env, make_expert("pick-and-drop", seed=2, via_radius=0.0), 2)
+    assert np.array_equal(plain["actions"], zero["actions"])
+    straight, via, wins = [], [], 0
+    for seed in range(12):
+        straight.append(_way_in_deg(record_episode(env, make_expert("pick-and-drop", seed=seed), seed)[0]))
+        ep, info = record_episode(env, make_expert("pick-and-drop", seed=seed, via_radius=0.06), seed)
+        via.append(_way_in_deg(ep))
+        wins += info["success"]
+    assert wins >= 11  # the detour still ends in the bin
+    assert max(map(abs, straight)) < 60  # straight in from home: always the start side
+    assert sum(abs(a) >= 60 for a in via) >= 4  # a uniform bearing: about two thirds from other sides
+    assert min(via) < -60 and max(via) > 60  # and from both of them
+
+
+def test_via_radius_is_checked():
+    from b2m.config import CollectDemosConfig
+
+    with pytest.raises(ValueError, match="--via-radius must be in"):
+        CollectDemosConfig(via_radius=-0.01)
+    with pytest.raises(ValueError, match="pick-and-drop option"):
+        CollectDemosConfig(task="push", via_radius=0.06)
+    with pytest.raises(ValueError, match="pick-and-drop option"):
+        make_expert("push", via_radius=0.06)

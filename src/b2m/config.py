@@ -22,6 +22,7 @@ def _check_env_fields(image_size: int, lag_tau: float) -> None:
 
 # The calibration quantiles of a BC run: `b2m calibrate policy` recomputes its thresholds at other values of
 # these without retraining (fields of both TrainPolicyConfig and CalibratePolicyConfig).
+MAX_VIA_RADIUS = 0.15  # m; farther out the way in from a via point crosses most of the table
 GRIPPER_QUANTILES = ("gripper_quantile", "release_quantile", "release_open_quantile")
 
 
@@ -78,6 +79,10 @@ class CollectDemosConfig:
     """Noise injection (b2m's option, DART: Laskey et al., 2017): the env executes each demonstrator step plus zero-mean
     Gaussian noise of this std in metres per axis, and the dataset records the step the demonstrator sent, so that BC
     sees off-course states labelled with the demonstrator's correction. 0: none (the paper's data)."""
+    via_radius: float = 0.0
+    """Approaches from every side (b2m's option, pick-and-drop only): the demonstrator first passes over a point this far
+    from the cylinder in metres, at a bearing drawn uniformly around it, and comes in from there. 0: straight in from home
+    (the paper's data)."""
 
     def __post_init__(self) -> None:
         check_task(self.task)
@@ -86,6 +91,10 @@ class CollectDemosConfig:
         if self.episodes < 1:
             raise ValueError(f"--episodes must be >= 1, got {self.episodes}")
         _check_step_std("--inject-noise", self.inject_noise)
+        if not 0.0 <= self.via_radius <= MAX_VIA_RADIUS:
+            raise ValueError(f"--via-radius must be in [0, {MAX_VIA_RADIUS}] m (0 = straight in), got {self.via_radius}")
+        if self.via_radius and self.task != "pick-and-drop":
+            raise ValueError(f"--via-radius is a pick-and-drop option; drop it for task {self.task!r}")
         _check_env_fields(self.image_size, self.lag_tau)
         _check_fraction("--valid-fraction", self.valid_fraction)
 

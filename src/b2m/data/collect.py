@@ -57,12 +57,15 @@ def _episode_attrs(task: str, seed: int, info: dict[str, Any]) -> dict[str, Any]
 def _collect(
     out, kind: str, task: str, env_kwargs: dict[str, Any], n_episodes: int, seed: int, make: Callable[[int], Expert],
     overwrite: bool, keep_failures: bool, valid_fraction: float, desc: str, max_attempts: int,
-    inject_noise: float = 0.0,
+    inject_noise: float = 0.0, via_radius: float = 0.0,
 ) -> dict[str, Any]:
     env = make_env(task, **env_kwargs)
     env_args = {"task": task, "kind": kind, "env_kwargs": env_kwargs}
-    if inject_noise:  # only when used, so that the paper's datasets stay as they were
+    # b2m's options are recorded only when used, so that the paper's datasets stay as they were
+    if inject_noise:
         env_args["inject_noise"] = inject_noise
+    if via_radius:
+        env_args["via_radius"] = via_radius
     writer = DatasetWriter(out, env_args, overwrite=overwrite)
     kept = dropped = attempts = 0
     try:
@@ -96,9 +99,9 @@ def collect_demos(cfg) -> dict[str, Any]:
     """``b2m collect demos``: ``cfg`` is a :class:`b2m.config.CollectDemosConfig`."""
     return _collect(
         cfg.out, "demos", cfg.task, cfg.env_kwargs(), cfg.episodes, cfg.seed,
-        lambda s: make_expert(cfg.task, noise=cfg.noise, seed=s),
+        lambda s: make_expert(cfg.task, noise=cfg.noise, seed=s, via_radius=cfg.via_radius),
         cfg.overwrite, cfg.keep_failures, cfg.valid_fraction, f"collect {cfg.task}", 3 * cfg.episodes + 10,
-        cfg.inject_noise,
+        cfg.inject_noise, cfg.via_radius,
     )
 
 

@@ -132,6 +132,7 @@ HASH_NEUTRAL: dict[tuple[str, str], Any] = {("TrainEncoderConfig", "augment_shif
                                              ("EvalConfig", "gate_release"): 1,
                                              ("EvalConfig", "action_noise"): 0.0,
                                              ("CollectDemosConfig", "inject_noise"): 0.0,
+                                             ("CollectDemosConfig", "via_radius"): 0.0,
                                              ("EvalConfig", "perturbation.trigger"): "step",
                                              ("EvalConfig", "perturbation.gripper"): "open"}
 

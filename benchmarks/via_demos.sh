@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# Demonstrations that come in to the cylinder from every side (`b2m collect demos --via-radius`), against the
+# paper's, which come straight in from home.
+#   bash benchmarks/via_demos.sh [results] [TAG] [BC_SEEDS...]      (default: results amd-avx2 0 1)
+# On a `b2m reproduce` folder: collects 120 pick-and-drop demonstrations with the folder's own collection seed (0) and
+# a 6 cm via point at a uniform bearing, trains a BC on them per training seed with `b2m train policy`'s defaults (the
+# tables' BC settings), and a density on them with the folder's encoder. Then, per BC, `failure_modes.py` rows on the
+# tables' evaluation seeds 0-2, 100 episodes each: after the authors' push, BC alone, the paper's method and
+# `BC+R debounced` (tangent blend, persist 3, release 3), both with the folder's density (straight demonstrations) and
+# the debounced one with the via density; after the other quadrant's push, BC alone and debounced; at nominal, BC
+# alone and debounced. Finally the pooled counts and `approach_side.py`'s side tables.
+set -euo pipefail
+R=${1:-results}; TAG=${2:-amd-avx2}; shift 2 || shift $# || true
+SEEDS=${*:-0 1}
+export MUJOCO_GL=egl
+PY=.venv/bin/python; B=.venv/bin/b2m; RUNS=$R/runs; DATA=$R/data/pick-and-drop-via6cm.hdf5
+source benchmarks/common.sh
+[ -f $DATA ] || $B collect demos --task pick-and-drop --via-radius 0.06 --seed 0 --out $DATA 2>&1 | tr '\r' '\n' | grep -a "^wrote"
+train_density $DATA $RUNS/encoder $RUNS/density-pick-and-drop-via --seed 0
+DEB=(--blend tangent --gate-persist 3 --gate-release 3)
+FM() { $PY benchmarks/failure_modes.py --results $R --tag $TAG-via "$@" | grep -a "^benchmarks/results\|^outcomes"; }
+for b in $SEEDS; do
+  bc=bc-pick-and-drop-via$([ $b = 0 ] || echo -s$b)
+  [ -f $RUNS/$bc/model.safetensors ] || $B train policy --data $DATA --out $RUNS/$bc --seed $b --overwrite \
+      2>&1 | tr '\r' '\n' | grep -a "^policy:"
+  for s in 0 1 2; do
+    FM --policy $bc --bc-only --condition perturbed --seed $s
+    FM --policy $bc --condition perturbed --seed $s
+    FM --policy $bc "${DEB[@]}" --condition perturbed --seed $s
+    FM --policy $bc "${DEB[@]}" --density density-pick-and-drop-via --condition perturbed --seed $s
+    FM --policy $bc --bc-only --condition perturbed --quadrant 2 --seed $s
+    FM --policy $bc "${DEB[@]}" --condition perturbed --quadrant 2 --seed $s
+    FM --policy $bc --bc-only --condition nominal --seed $s
+    FM --policy $bc "${DEB[@]}" --condition nominal --seed $s
+  done
+done
