@@ -8,7 +8,11 @@
 # tables' evaluation seeds 0-2, 100 episodes each: after the authors' push, BC alone, the paper's method and
 # `BC+R debounced` (tangent blend, persist 3, release 3), both with the folder's density (straight demonstrations) and
 # the debounced one with the via density; after the other quadrant's push, BC alone and debounced; at nominal, BC
-# alone and debounced. Finally the pooled counts and `approach_side.py`'s side tables.
+# alone and debounced.
+# EVAL_SEEDS (default "0 1 2") picks the evaluation seeds; ROWS (default all: "bc paper debounced via-density q2-bc
+# q2-debounced nominal-bc nominal-debounced") the rows, e.g. on the seeds no choice saw:
+#   EVAL_SEEDS="7 8 9" ROWS="bc paper debounced nominal-bc nominal-debounced" bash benchmarks/via_demos.sh results amd-avx2 0 1 2
+# Pool and split the outputs with `approach_side.py` (docs/results.md, "Demonstrations that come in from every side").
 set -euo pipefail
 R=${1:-results}; TAG=${2:-amd-avx2}; shift 2 || shift $# || true
 SEEDS=${*:-0 1}
@@ -18,19 +22,24 @@ source benchmarks/common.sh
 [ -f $DATA ] || $B collect demos --task pick-and-drop --via-radius 0.06 --seed 0 --out $DATA 2>&1 | tr '\r' '\n' | grep -a "^wrote"
 train_density $DATA $RUNS/encoder $RUNS/density-pick-and-drop-via --seed 0
 DEB=(--blend tangent --gate-persist 3 --gate-release 3)
-FM() { $PY benchmarks/failure_modes.py --results $R --tag $TAG-via "$@" | grep -a "^benchmarks/results\|^outcomes"; }
+FM() { $PY benchmarks/failure_modes.py --results $R --tag $TAG-via "$@" 2>&1 | tr '\r' '\n' | grep -a "^benchmarks/results\|^outcomes\|Error"; }
 for b in $SEEDS; do
   bc=bc-pick-and-drop-via$([ $b = 0 ] || echo -s$b)
   [ -f $RUNS/$bc/model.safetensors ] || $B train policy --data $DATA --out $RUNS/$bc --seed $b --overwrite \
       2>&1 | tr '\r' '\n' | grep -a "^policy:"
-  for s in 0 1 2; do
-    FM --policy $bc --bc-only --condition perturbed --seed $s
-    FM --policy $bc --condition perturbed --seed $s
-    FM --policy $bc "${DEB[@]}" --condition perturbed --seed $s
-    FM --policy $bc "${DEB[@]}" --density density-pick-and-drop-via --condition perturbed --seed $s
-    FM --policy $bc --bc-only --condition perturbed --quadrant 2 --seed $s
-    FM --policy $bc "${DEB[@]}" --condition perturbed --quadrant 2 --seed $s
-    FM --policy $bc --bc-only --condition nominal --seed $s
-    FM --policy $bc "${DEB[@]}" --condition nominal --seed $s
+  for s in ${EVAL_SEEDS:-0 1 2}; do
+    for row in ${ROWS:-bc paper debounced via-density q2-bc q2-debounced nominal-bc nominal-debounced}; do
+      case $row in
+        bc) FM --policy $bc --bc-only --condition perturbed --seed $s;;
+        paper) FM --policy $bc --condition perturbed --seed $s;;
+        debounced) FM --policy $bc "${DEB[@]}" --condition perturbed --seed $s;;
+        via-density) FM --policy $bc "${DEB[@]}" --density density-pick-and-drop-via --condition perturbed --seed $s;;
+        q2-bc) FM --policy $bc --bc-only --condition perturbed --quadrant 2 --seed $s;;
+        q2-debounced) FM --policy $bc "${DEB[@]}" --condition perturbed --quadrant 2 --seed $s;;
+        nominal-bc) FM --policy $bc --bc-only --condition nominal --seed $s;;
+        nominal-debounced) FM --policy $bc "${DEB[@]}" --condition nominal --seed $s;;
+        *) echo "via_demos.sh: unknown row $row" >&2; exit 2;;
+      esac
+    done
   done
 done

@@ -1,6 +1,8 @@
 import json
 import re
 
+import pytest
+
 from b2m.cli import main
 
 
@@ -89,29 +91,36 @@ def test_reproduce_with_a_density_ensemble_and_the_tangent_blend(tmp_path, monke
     assert "the best 2 of 3 density seeds by valid NLL" in (out / "results.md").read_text()
 
 
-def test_reproduce_with_bcs_on_noise_injected_demonstrations(tmp_path, monkeypatch):
+@pytest.mark.parametrize("field, value, key, tag, tasks", [
+    ("bc_inject_noise", 0.01, "inject_noise", "inject1cm", ("pick-and-drop", "push")),  # paper-dart's BC data
+    ("bc_via_radius", 0.06, "via_radius", "via6cm", ("pick-and-drop",)),  # paper-via's: push keeps its own
+])
+def test_reproduce_with_bcs_on_their_own_demonstrations(tmp_path, monkeypatch, field, value, key, tag, tasks):
     from dataclasses import replace
 
     from b2m.data import open_dataset
     from b2m.evaluate import reproduce
 
-    # the smoke preset with paper-dart's BC data: BCs on DART demonstrations, the density on the clean ones
-    monkeypatch.setitem(reproduce.PRESETS, "smoke", replace(reproduce.PRESETS["smoke"], bc_inject_noise=0.01,
-                                                           extra_rows=(), videos=0))
+    # the smoke preset with that preset's BC data: BCs on the variant demonstrations, the density on the paper's
+    monkeypatch.setitem(reproduce.PRESETS, "smoke", replace(reproduce.PRESETS["smoke"], extra_rows=(), videos=0,
+                                                           **{field: value}))
     out = tmp_path / "results"
     assert main(["reproduce", "--preset", "smoke", "--out", str(out)]) == 0
     for task in ("pick-and-drop", "push"):
-        dart = out / "data" / f"{task}-inject1cm.hdf5"
-        with open_dataset(dart) as ds:
-            assert ds.env_args["inject_noise"] == 0.01
+        own = out / "data" / f"{task}-{tag}.hdf5"
+        assert own.exists() == (task in tasks)
+        if task in tasks:
+            with open_dataset(own) as ds:
+                assert ds.env_args[key] == value
         with open_dataset(out / "data" / f"{task}.hdf5") as ds:
-            assert "inject_noise" not in ds.env_args
+            assert key not in ds.env_args
+        bc_data = own if task in tasks else out / "data" / f"{task}.hdf5"
         bcs = ("bc-pick-and-drop", "bc-pick-and-drop-shift1") if task == "pick-and-drop" else ("bc-push",)
         for bc in bcs:
-            assert json.loads((out / "runs" / bc / "config.json").read_text())["train"]["data"] == str(dart)
+            assert json.loads((out / "runs" / bc / "config.json").read_text())["train"]["data"] == str(bc_data)
         density = json.loads((out / "runs" / f"density-{task}" / "config.json").read_text())["train"]["data"]
         assert density == str(out / "data" / f"{task}.hdf5")
-    assert "pick-and-drop-inject1cm.hdf5" in (out / "results.md").read_text()
+    assert f"pick-and-drop-{tag}.hdf5" in (out / "results.md").read_text()
     log = (out / "run.log").read_text()
     assert main(["reproduce", "--preset", "smoke", "--out", str(out)]) == 0
     assert "[run]" not in (out / "run.log").read_text()[len(log):]

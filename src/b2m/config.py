@@ -778,7 +778,8 @@ class CollectRolloutsConfig:
 
 
 # The presets of `b2m reproduce` (b2m.evaluate.reproduce.PRESETS holds their settings; a test keeps the two equal).
-PRESET_NAMES = ("paper", "paper-resnet18", "paper-ensemble", "paper-dart", "paper-hidden64", "quick", "smoke")
+PRESET_NAMES = ("paper", "paper-resnet18", "paper-ensemble", "paper-dart", "paper-via", "paper-hidden64", "quick",
+                "smoke")
 
 
 @dataclass(frozen=True)
@@ -793,6 +794,9 @@ class ReproduceConfig:
     averaged by `b2m ensemble`, and the tangent blend: b2m's best measured recovery; 8 more density trainings),
     'paper-dart' (the same as 'paper', with every BC trained on demonstrations collected with 1 cm of injected noise,
     DART; the density on the clean ones; b2m's, beyond the paper's protocol),
+    'paper-via' (the same as 'paper', with the pick-and-drop BCs trained on demonstrations that come in to the cylinder
+    from a random side through a point 6 cm from it, `b2m collect demos --via-radius 0.06`; the density on the paper's
+    demonstrations; b2m's, beyond the paper's protocol),
     'paper-hidden64' (the same as 'paper', with 64 units instead of the paper's 16 in the FC after the density's o_0
     trunk, `b2m train density --hidden 64`; b2m's),
     'quick' (a first look at every stage, plot and video on small data and budgets: 4.7 min on 2 AMD cores; too small

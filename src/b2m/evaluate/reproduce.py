@@ -64,6 +64,9 @@ class Preset:
     # (DART, `b2m collect demos --inject-noise`); the density, the encoder's diagnostics, the manifold and the
     # demonstrator row keep the clean demonstrations (docs/results.md: a density fitted to the noisy ones hurts).
     bc_inject_noise: float = 0.0
+    # > 0: the pick-and-drop BCs train on demonstrations that come in to the cylinder from a random side, through a
+    # point this far from it (`b2m collect demos --via-radius`); the rest as with bc_inject_noise (push has no such way in).
+    bc_via_radius: float = 0.0
     # `b2m diagnose density --probes` of each task's density: the OOD AUROC over 2x this many probe pairs and recovery
     # alone from this many displaced states, as `benchmarks/bench_method.py` counts them
     density_probes: int = 100
@@ -104,6 +107,9 @@ PRESETS = {
     # "Noise injection while collecting (DART) against recovery"): BC comes back from the push by itself in about
     # half the episodes, and recovery adds to it.
     "paper-dart": replace(PAPER_PRESET, bc_inject_noise=0.01),
+    # Beyond the paper's protocol: the pick-and-drop BCs on demonstrations that come in from every side (docs/results.md,
+    # "Demonstrations that come in from every side"): a clean BC lines up only along the way its demonstrations come in.
+    "paper-via": replace(PAPER_PRESET, bc_via_radius=0.06),
     # b2m's wider FC after the density's o_0 trunk (docs/results.md, "The density's o_0 trunk"): the paper's 16 units
     # keep 1-6 alive; 64 reads o_0 on every seed and drops more at nominal, but rescues less after a push on average.
     "paper-hidden64": replace(PAPER_PRESET, density_hidden=64),
@@ -326,16 +332,25 @@ class Pipeline:
         for task, n in (("pick-and-drop", p.pick_demos), ("push", p.push_demos)):
             c = C.CollectDemosConfig(task=task, episodes=n, seed=s, out=d / f"{task}.hdf5", overwrite=True)
             self.stage(f"collect {task}", c.out, c, lambda c=c: collect_demos(c))
-            if p.bc_inject_noise:
+            if self.bc_data_options(task):
                 stage, path = self.bc_data(task)
-                c = replace(c, out=path, inject_noise=p.bc_inject_noise)
+                c = replace(c, out=path, **self.bc_data_options(task))
                 self.stage(stage, c.out, c, lambda c=c: collect_demos(c))
 
+    def bc_data_options(self, task: str) -> dict[str, float]:
+        """The `CollectDemosConfig` fields that the preset sets for the demonstrations BC trains on ({}: the task's own)."""
+        o = {"inject_noise": self.p.bc_inject_noise} if self.p.bc_inject_noise else {}
+        if self.p.bc_via_radius and task == "pick-and-drop":
+            o["via_radius"] = self.p.bc_via_radius
+        return o
+
     def bc_data(self, task: str) -> tuple[str, Path]:
-        """(stage, file) of the demonstrations BC trains on: the task's own, or the preset's noise-injected ones."""
-        if not self.p.bc_inject_noise:
+        """(stage, file) of the demonstrations BC trains on: the task's own, or the preset's variant of them."""
+        o = self.bc_data_options(task)
+        if not o:
             return f"collect {task}", self.out / "data" / f"{task}.hdf5"
-        tag = f"inject{100 * self.p.bc_inject_noise:g}cm"  # 0.01 -> inject1cm
+        short = {"inject_noise": "inject", "via_radius": "via"}
+        tag = "-".join(f"{short[k]}{100 * v:g}cm" for k, v in o.items())  # inject_noise 0.01 -> inject1cm
         return f"collect {task} {tag}", self.out / "data" / f"{task}-{tag}.hdf5"
 
     def train(self) -> None:
@@ -572,6 +587,12 @@ class Pipeline:
                          f"collected with {100 * self.p.bc_inject_noise:g} cm of noise injected into each step (DART, "
                          f"`b2m collect demos --inject-noise {self.p.bc_inject_noise:g}`, `{self.bc_data('pick-and-drop')[1].name}`);"
                          " the density and the demonstrator row use the clean demonstrations, as in preset `paper`.")
+        if self.p.bc_via_radius:
+            notes.append(f"**The pick-and-drop BCs here are b2m's variant, not the paper's:** they trained on "
+                         f"demonstrations that come in to the cylinder from a random side, through a point "
+                         f"{100 * self.p.bc_via_radius:g} cm from it (`b2m collect demos --via-radius "
+                         f"{self.p.bc_via_radius:g}`, `{self.bc_data('pick-and-drop')[1].name}`); the density, the "
+                         "demonstrator row and push use the paper's demonstrations, as in preset `paper`.")
         note = " ".join(notes)
         write_report(self.out, self.cfg, results, PAPER, diag, dens, calib, figs, wall, self.stage_wall, note, o0,
                      density_diag)
