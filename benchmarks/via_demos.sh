@@ -10,8 +10,11 @@
 # the debounced one with the via density; after the other quadrant's push, BC alone and debounced; at nominal, BC
 # alone and debounced.
 # EVAL_SEEDS (default "0 1 2") picks the evaluation seeds; ROWS (default all: "bc paper debounced via-density q2-bc
-# q2-debounced nominal-bc nominal-debounced") the rows, e.g. on the seeds no choice saw:
+# q2-debounced nominal-bc nominal-debounced") the rows; DATA_SEED (default 0) the demonstrations' collection seed, e.g.
+# on the seeds no choice saw, and on the second model set with its own seed:
 #   EVAL_SEEDS="7 8 9" ROWS="bc paper debounced nominal-bc nominal-debounced" bash benchmarks/via_demos.sh results amd-avx2 0 1 2
+#   DATA_SEED=1 EVAL_SEEDS="7 8 9" ROWS="bc paper debounced nominal-bc nominal-debounced" \
+#       bash benchmarks/via_demos.sh results-seed1 seed1-models-amd-avx2 1 0 2
 # Pool and split the outputs with `approach_side.py` (docs/results.md, "Demonstrations that come in from every side").
 set -euo pipefail
 R=${1:-results}; TAG=${2:-amd-avx2}; shift 2 || shift $# || true
@@ -19,8 +22,12 @@ SEEDS=${*:-0 1}
 export MUJOCO_GL=egl
 PY=.venv/bin/python; B=.venv/bin/b2m; RUNS=$R/runs; DATA=$R/data/pick-and-drop-via6cm.hdf5
 source benchmarks/common.sh
-[ -f $DATA ] || $B collect demos --task pick-and-drop --via-radius 0.06 --seed 0 --out $DATA 2>&1 | tr '\r' '\n' | grep -a "^wrote"
-train_density $DATA $RUNS/encoder $RUNS/density-pick-and-drop-via --seed 0
+DATA_SEED=${DATA_SEED:-0}  # the folder's own collection seed: `b2m reproduce --seed 1` collected with 1
+ALL_ROWS="bc paper debounced via-density q2-bc q2-debounced nominal-bc nominal-debounced"
+ROWS=${ROWS:-$ALL_ROWS}
+[ -f $DATA ] || $B collect demos --task pick-and-drop --via-radius 0.06 --seed $DATA_SEED --out $DATA 2>&1 \
+    | tr '\r' '\n' | grep -a "^wrote"
+[[ " $ROWS " != *" via-density "* ]] || train_density $DATA $RUNS/encoder $RUNS/density-pick-and-drop-via --seed $DATA_SEED
 DEB=(--blend tangent --gate-persist 3 --gate-release 3)
 FM() { $PY benchmarks/failure_modes.py --results $R --tag $TAG-via "$@" 2>&1 | tr '\r' '\n' | grep -a "^benchmarks/results\|^outcomes\|Error"; }
 for b in $SEEDS; do
@@ -28,7 +35,7 @@ for b in $SEEDS; do
   [ -f $RUNS/$bc/model.safetensors ] || $B train policy --data $DATA --out $RUNS/$bc --seed $b --overwrite \
       2>&1 | tr '\r' '\n' | grep -a "^policy:"
   for s in ${EVAL_SEEDS:-0 1 2}; do
-    for row in ${ROWS:-bc paper debounced via-density q2-bc q2-debounced nominal-bc nominal-debounced}; do
+    for row in $ROWS; do
       case $row in
         bc) FM --policy $bc --bc-only --condition perturbed --seed $s;;
         paper) FM --policy $bc --condition perturbed --seed $s;;
