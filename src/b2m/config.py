@@ -20,9 +20,10 @@ def _check_env_fields(image_size: int, lag_tau: float) -> None:
         raise ValueError(f"--lag-tau must be >= 0, got {lag_tau}")
 
 
+MAX_VIA_RADIUS = 0.15  # m; farther out the way in from a via point crosses most of the table
+
 # The calibration quantiles of a BC run: `b2m calibrate policy` recomputes its thresholds at other values of
 # these without retraining (fields of both TrainPolicyConfig and CalibratePolicyConfig).
-MAX_VIA_RADIUS = 0.15  # m; farther out the way in from a via point crosses most of the table
 GRIPPER_QUANTILES = ("gripper_quantile", "release_quantile", "release_open_quantile")
 
 
