@@ -2,9 +2,10 @@
 # Demonstrations that come in to the cylinder from every side (`b2m collect demos --via-radius`), against the
 # paper's, which come straight in from home.
 #   bash benchmarks/via_demos.sh [results] [TAG] [BC_SEEDS...]      (default: results amd-avx2 0 1)
-# On a `b2m reproduce` folder: collects 120 pick-and-drop demonstrations with the folder's own collection seed (0) and
-# a 6 cm via point at a uniform bearing, trains a BC on them per training seed with `b2m train policy`'s defaults (the
-# tables' BC settings), and a density on them with the folder's encoder. Then, per BC, `failure_modes.py` rows on the
+# On a `b2m reproduce` folder: collects 120 pick-and-drop demonstrations with the folder's own collection seed
+# (DATA_SEED, below) and a 6 cm via point at a uniform bearing, trains a BC on them per training seed with `b2m train
+# policy`'s defaults (the tables' BC settings), and, for the via-density row, a density on them with the folder's
+# encoder. Then, per BC, `failure_modes.py` rows on the
 # tables' evaluation seeds 0-2, 100 episodes each: after the authors' push, BC alone, the paper's method and
 # `BC+R debounced` (tangent blend, persist 3, release 3), both with the folder's density (straight demonstrations) and
 # the debounced one with the via density; after the other quadrant's push, BC alone and debounced; at nominal, BC
@@ -15,7 +16,8 @@
 #   EVAL_SEEDS="7 8 9" ROWS="bc paper debounced nominal-bc nominal-debounced" bash benchmarks/via_demos.sh results amd-avx2 0 1 2
 #   DATA_SEED=1 EVAL_SEEDS="7 8 9" ROWS="bc paper debounced nominal-bc nominal-debounced" \
 #       bash benchmarks/via_demos.sh results-seed1 seed1-models-amd-avx2 1 0 2
-# Pool and split the outputs with `approach_side.py` (docs/results.md, "Demonstrations that come in from every side").
+# Pool and split the outputs with `approach_side.py` (docs/results.md, "Beyond the paper: demonstrations that come in
+# from every side").
 set -euo pipefail
 R=${1:-results}; TAG=${2:-amd-avx2}; shift 2 || shift $# || true
 SEEDS=${*:-0 1}

@@ -108,7 +108,8 @@ PRESETS = {
     # half the episodes, and recovery adds to it.
     "paper-dart": replace(PAPER_PRESET, bc_inject_noise=0.01),
     # Beyond the paper's protocol: the pick-and-drop BCs on demonstrations that come in from every side (docs/results.md,
-    # "Demonstrations that come in from every side"): a clean BC lines up only along the way its demonstrations come in.
+    # "Beyond the paper: demonstrations that come in from every side"): a clean BC lines up only along the way its
+    # demonstrations come in.
     "paper-via": replace(PAPER_PRESET, bc_via_radius=0.06),
     # b2m's wider FC after the density's o_0 trunk (docs/results.md, "The density's o_0 trunk"): the paper's 16 units
     # keep 1-6 alive; 64 reads o_0 on every seed and drops more at nominal, but rescues less after a push on average.
@@ -332,9 +333,9 @@ class Pipeline:
         for task, n in (("pick-and-drop", p.pick_demos), ("push", p.push_demos)):
             c = C.CollectDemosConfig(task=task, episodes=n, seed=s, out=d / f"{task}.hdf5", overwrite=True)
             self.stage(f"collect {task}", c.out, c, lambda c=c: collect_demos(c))
-            if self.bc_data_options(task):
+            if options := self.bc_data_options(task):
                 stage, path = self.bc_data(task)
-                c = replace(c, out=path, **self.bc_data_options(task))
+                c = replace(c, out=path, **options)
                 self.stage(stage, c.out, c, lambda c=c: collect_demos(c))
 
     def bc_data_options(self, task: str) -> dict[str, float]:
