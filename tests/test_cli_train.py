@@ -88,6 +88,29 @@ def test_three_phase_density_trains_and_acts(runs, tiny_demos, tmp_path):
         obs, *_ = env.step(action)
 
 
+def test_mixture_head_policy_trains_calibrates_and_acts(runs, tiny_demos, tmp_path, capsys):
+    enc, _, den = runs
+    bc = tmp_path / "bc-modes"
+    assert main(["train", "policy", "--data", str(tiny_demos), "--out", str(bc), "--steps", "6", "--eval-every", "3",
+                 "--batch-size", "8", "--action-modes", "3"]) == 0
+    cfg = json.loads((bc / "config.json").read_text())
+    assert cfg["model"]["action_modes"] == 3 and cfg["train"]["action_modes"] == 3
+    assert 0 < cfg["calibration"]["gripper_threshold"] < 1
+    assert {"xyz_nll", "xyz_mse", "gripper"} <= set(json.loads((bc / "metrics.json").read_text())["valid"][-1])
+    env = make_env("pick-and-drop")
+    for policy in (b2m.load_policy(bc), b2m.load_policy(bc, encoder=enc, density=den)):
+        assert policy.bc.cfg.action_modes == 3
+        obs, _ = env.reset(seed=0)
+        policy.reset(obs)
+        for _ in range(3):
+            action, info = policy.act(obs)
+            assert env.action_space.contains(action) and np.all(np.isfinite(info["bc_action"]))
+            obs, *_ = env.step(action)
+    with pytest.raises(SystemExit):
+        main(["train", "policy", "--data", str(tiny_demos), "--out", str(tmp_path / "bad"), "--action-modes", "0"])
+    assert "--action-modes must be in [1, 32]" in capsys.readouterr().err and not (tmp_path / "bad").exists()
+
+
 def test_mean_image_density_stores_its_o0_mean_and_acts(runs, tiny_demos, tmp_path):
     from b2m.data import open_dataset
 

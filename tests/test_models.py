@@ -8,10 +8,10 @@ from torch import distributions as D
 from b2m.config import POLICY_BACKBONES
 from b2m.data.arrays import FlatEpisodes
 from b2m.models.checkpoint import RunError, load_model, save_model
-from b2m.models.common import as_image_batch
-from b2m.models.density import DensityConfig, DensityNet, make_mixture
+from b2m.models.common import as_image_batch, make_mixture
+from b2m.models.density import DensityConfig, DensityNet
 from b2m.models.encoder import Encoder, EncoderConfig, equivariance_loss
-from b2m.models.policy import BACKBONES, BCPolicy, PolicyConfig
+from b2m.models.policy import BACKBONES, BCPolicy, PolicyConfig, bc_loss
 from b2m.recovery import BCAgent, Gate, GateConfig, RecoveryConfig, RecoveryPolicy
 from b2m.train.policy import calibrate_gripper, shifted_pairs
 
@@ -26,6 +26,11 @@ def test_output_shapes():
     assert Encoder(EncoderConfig())(x).shape == (2, 3)
     for backbone in BACKBONES:
         assert BCPolicy(PolicyConfig(backbone=backbone))(x, torch.zeros(2, 1)).shape == (2, 4)
+    gmm = BCPolicy(PolicyConfig(action_modes=5))
+    raw = gmm(x, torch.zeros(2, 1))
+    assert raw.shape == (2, 5 * 7 + 1) and gmm.to_action(raw).shape == (2, 4)
+    mix = gmm.xyz_mixture(raw)
+    assert mix.batch_shape == (2,) and mix.event_shape == (3,) and mix.mixture_distribution.probs.shape == (2, 5)
     net = DensityNet(DensityConfig())
     mix, recon = net(x, torch.tensor([0.0, 1.0]))
     assert mix.batch_shape == (2,) and mix.event_shape == (3,)
@@ -355,6 +360,48 @@ def test_encoder_learns_equivariance_on_dots():
     assert residual() < 0.25 * before
 
 
+def test_mixture_head_acts_on_its_most_probable_mode():
+    """Not on the mixture's mean: with modes at -1 (weight 0.3) and +2 (0.7) in normalised x, the action is +2's."""
+    bc = BCPolicy(PolicyConfig(action_modes=2))
+    bc.set_normalizer(torch.tensor([[0.0, 0.0, 0.0], [0.02, 0.02, 0.02]]))  # mean 0.01, std 0.0141
+    means = torch.tensor([[-1.0, 0.0, 0.0], [2.0, 0.5, -0.5]])
+    var = torch.full((2, 3), 0.0)  # ELU(0) + 1: unit variance
+    logits = torch.log(torch.tensor([0.3, 0.7]))
+    raw = torch.cat([means.flatten(), var.flatten(), logits, torch.tensor([0.0])]).unsqueeze(0)  # (1, 15)
+    a = bc.to_action(raw)[0]
+    assert torch.allclose(a[:3], torch.tensor([2.0, 0.5, -0.5]) * bc.act_std + bc.act_mean)
+    assert torch.isclose(a[3], torch.tensor(0.5))  # the gripper logit is the last raw output
+    mix = bc.xyz_mixture(raw)
+    assert torch.allclose(mix.mean[0], 0.3 * means[0] + 0.7 * means[1])  # which the action is not
+    assert torch.allclose(mix.mixture_distribution.probs[0], torch.tensor([0.3, 0.7]))
+    with pytest.raises(ValueError, match="action_modes"):
+        PolicyConfig(action_modes=0)
+    with pytest.raises(ValueError, match="not a mixture"):
+        BCPolicy(PolicyConfig()).xyz_mixture(raw)
+
+
+def test_mixture_head_keeps_both_ways_that_mse_averages():
+    """One image, demonstrated going +x half the time and -x the other half: MSE learns to stand still, the
+    five-mode head to go one of the two ways, at the demonstrations' speed."""
+    torch.manual_seed(0)
+    x = as_image_batch(torch.full((64, 16, 16, 3), 128, dtype=torch.uint8), 16)
+    step = 0.01 * torch.tensor([1.0, -1.0]).repeat(32)  # (64,)
+    actions = torch.stack([step, torch.zeros(64), torch.zeros(64), torch.zeros(64)], 1)
+    moved = {}
+    for k in (1, 5):
+        bc = BCPolicy(PolicyConfig(image_size=16, action_modes=k))
+        bc.set_normalizer(actions[:, :3])
+        opt = torch.optim.Adam(bc.parameters(), 3e-3)
+        for _ in range(150):
+            loss, _ = bc_loss(bc, bc(x, torch.zeros(64, 1)), actions, 1.0, 1.0)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        with torch.no_grad():  # in train mode: batch norm of identical images gives the features training saw
+            moved[k] = abs(float(bc.to_action(bc(x, torch.zeros(64, 1)))[0, 0]))
+    assert moved[1] < 0.002 and 0.008 < moved[5] < 0.012, moved
+
+
 def _flat_episodes(lengths, rng):
     n = sum(lengths)
     return FlatEpisodes(names=[f"ep{i}" for i in range(len(lengths))],
@@ -371,6 +418,7 @@ def test_checkpoint_round_trip(tmp_path):
         "encoder": ("encoder", Encoder(EncoderConfig())),
         "policy": ("policy", BCPolicy(PolicyConfig())),
         "policy-resnet18": ("policy", BCPolicy(PolicyConfig(backbone="resnet18"))),
+        "policy-modes": ("policy", BCPolicy(PolicyConfig(action_modes=3))),
         "density": ("density", DensityNet(DensityConfig())),
     }
     for name, (kind, m) in models.items():

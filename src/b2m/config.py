@@ -249,6 +249,7 @@ class TrainEncoderConfig:
 # The names of `b2m.models.policy.BACKBONES`, kept here so that parsing a config does not import torch
 # (a test checks that the two agree).
 POLICY_BACKBONES = ("cnn", "resnet18")
+MAX_ACTION_MODES = 32
 
 
 @dataclass(frozen=True)
@@ -274,8 +275,12 @@ class TrainPolicyConfig:
     """Samples per step."""
     lr: float = 3e-4
     """Adam learning rate."""
+    action_modes: int = 1
+    """Modes of the xyz head: 1, the paper's (one action, MSE); K >= 2, a mixture of K Gaussians trained on its NLL
+    that acts on its most probable mode (b2m's; for demonstrations that leave one image in several directions, e.g.
+    `b2m collect demos --via-radius`; docs/results.md, "A mixture head for the BC")."""
     xyz_weight: float = 1.0
-    """Weight of the MSE on normalised xyz."""
+    """Weight of the MSE on normalised xyz (of the NLL, with --action-modes >= 2)."""
     gripper_weight: float = 1.0
     """Weight of the gripper loss."""
     gripper_loss: str = "bce"
@@ -322,6 +327,9 @@ class TrainPolicyConfig:
             raise ValueError("--pretrained applies only to --backbone resnet18")
         if self.shift_actions < 0:
             raise ValueError(f"--shift-actions must be >= 0, got {self.shift_actions}")
+        if not 1 <= self.action_modes <= MAX_ACTION_MODES:
+            raise ValueError(f"--action-modes must be in [1, {MAX_ACTION_MODES}] (1: the paper's MSE head), "
+                             f"got {self.action_modes}")
         if self.gripper_loss not in ("bce", "mse"):
             raise ValueError(f"--gripper-loss must be 'bce' or 'mse', got {self.gripper_loss!r}")
         if self.augment_shift < 0:

@@ -134,6 +134,7 @@ HASH_NEUTRAL: dict[tuple[str, str], Any] = {("TrainEncoderConfig", "augment_shif
                                              ("TrainDensityConfig", "warmup_steps"): 0,
                                              ("TrainDensityConfig", "hidden"): 16,
                                              ("TrainPolicyConfig", "ema_decay"): 0.0,
+                                             ("TrainPolicyConfig", "action_modes"): 1,
                                              ("TrainPolicyConfig", "release_open_quantile"): 0.0,
                                              ("EvalConfig", "gate_hysteresis"): 0.0,
                                              ("EvalConfig", "gate_release"): 1,

@@ -1,10 +1,12 @@
-"""Pieces shared by the models: image checks and the paper's plain conv trunk."""
+"""Pieces shared by the models: image checks, the paper's plain conv trunk and diagonal-Gaussian mixtures."""
 
 from __future__ import annotations
 
 import numpy as np
 import torch
+from torch import distributions as D
 from torch import nn
+from torch.nn import functional as F
 
 
 def as_image_batch(images, image_size: int) -> torch.Tensor:
@@ -78,3 +80,19 @@ def conv_trunk(image_size: int, channels: int = 64, last_channels: int = 8) -> n
     for cin, cout, st in zip(chans[:-1], chans[1:], trunk_strides(image_size)):
         layers += [nn.Conv2d(cin, cout, 3, stride=st), nn.ReLU()]
     return nn.Sequential(*layers)
+
+
+def elu_variance(x: torch.Tensor, floor: float) -> torch.Tensor:
+    """The authors' parametrisation of a mixture's variances: ELU + 1 + 1e-5 (a variance, not a std), plus a floor."""
+    return (F.elu(x) + 1 + 1e-5).clamp_min(floor)
+
+
+def make_mixture(means: torch.Tensor, var: torch.Tensor, logits: torch.Tensor) -> D.MixtureSameFamily:
+    """Diagonal-Gaussian mixture: means, var (B, N, d), logits (B, N).
+
+    Without torch's argument validation: var is floored, so the parameters are valid by
+    construction, and a NaN latent must reach the recovery's NaN check (a zero action and a
+    flag) rather than raise mid-episode. The checks also cost 0.11 of act()'s 0.72 ms gradient.
+    """
+    comp = D.Independent(D.Normal(means, var.sqrt(), validate_args=False), 1, validate_args=False)
+    return D.MixtureSameFamily(D.Categorical(logits=logits, validate_args=False), comp, validate_args=False)

@@ -20,7 +20,7 @@ from torch import nn
 from torch import distributions as D
 from torch.nn import functional as F
 
-from b2m.models.common import conv_trunk, fp32_head, trunk_out_size
+from b2m.models.common import conv_trunk, elu_variance, fp32_head, make_mixture, trunk_out_size
 
 
 @dataclass(frozen=True)
@@ -119,8 +119,7 @@ class DensityNet(nn.Module):
         h = F.relu(self.fc1(torch.flatten(fmap, 1)))
         h = F.relu(self.fc2(torch.cat([h, self.context_features(g.view(B))], 1)))
         means = self.mean_head(h).view(B, n, d)
-        # The authors' parametrisation: a variance (not a std) of ELU + 1 + 1e-5, plus a floor.
-        var = (F.elu(self.var_head(h)) + 1 + 1e-5).clamp_min(self.cfg.var_floor).view(B, n, d)
+        var = elu_variance(self.var_head(h), self.cfg.var_floor).view(B, n, d)
         return means, var, self.logit_head(h)
 
     def forward(self, o0: torch.Tensor, g: torch.Tensor, repeat: int = 1) -> tuple[D.MixtureSameFamily, torch.Tensor | None]:
@@ -140,17 +139,6 @@ class DensityNet(nn.Module):
         """log rho(z) in the units of z: includes the Jacobian of the normalisation."""
         u = (z - self.z_mean) / self.z_scale
         return mix.log_prob(u) - self.cfg.latent_dim * torch.log(self.z_scale)
-
-
-def make_mixture(means: torch.Tensor, var: torch.Tensor, logits: torch.Tensor) -> D.MixtureSameFamily:
-    """Diagonal-Gaussian mixture: means, var (B, N, d), logits (B, N).
-
-    Without torch's argument validation: var is floored, so the parameters are valid by
-    construction, and a NaN latent must reach the recovery's NaN check (a zero action and a
-    flag) rather than raise mid-episode. The checks also cost 0.11 of act()'s 0.72 ms gradient.
-    """
-    comp = D.Independent(D.Normal(means, var.sqrt(), validate_args=False), 1, validate_args=False)
-    return D.MixtureSameFamily(D.Categorical(logits=logits, validate_args=False), comp, validate_args=False)
 
 
 def density_loss(net: DensityNet, o0: torch.Tensor, g: torch.Tensor, z: torch.Tensor,

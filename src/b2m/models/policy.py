@@ -1,12 +1,15 @@
 """The behaviour-cloning policy: image (+ gripper state) -> [dx, dy, dz, gripper].
 
 Two backbones: the paper's ResNet18 (from scratch, or from a local torchvision-format
-weights file) and a small CNN. The action normaliser is a buffer of the module, so it is
-saved and loaded with the weights.
+weights file) and a small CNN. Two xyz heads: the paper's deterministic one, trained with
+MSE, and (b2m's, ``action_modes`` >= 2) a Gaussian mixture trained on its NLL, for
+demonstrations that leave the same image in several directions, which MSE averages. The
+action normaliser is a buffer of the module, so it is saved and loaded with the weights.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -15,7 +18,9 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from b2m.models.common import as_image_batch, fp32_head
+from torch import distributions as D
+
+from b2m.models.common import as_image_batch, elu_variance, fp32_head, make_mixture
 
 Backbone = Literal["cnn", "resnet18"]
 
@@ -30,6 +35,21 @@ class PolicyConfig:
     """Feed the gripper state to the head beside the image features."""
     hidden: int = 64
     """Units of each of the head's two hidden layers (the paper: 64-64)."""
+    action_modes: int = 1
+    """Modes of the xyz head: 1, the paper's deterministic head (MSE); K >= 2, a mixture of K diagonal Gaussians over
+    normalised xyz (NLL), which acts on the mean of its most probable mode (b2m's)."""
+    var_floor: float = 1e-3
+    """Lower bound on each mode's variance, in normalised action units (action_modes >= 2 only)."""
+
+    def __post_init__(self) -> None:
+        if self.action_modes < 1:
+            raise ValueError(f"action_modes must be >= 1 (1: the paper's MSE head), got {self.action_modes}")
+
+    @property
+    def head_outputs(self) -> int:
+        """Raw outputs: xyz and the gripper logit (1 mode); K means, K variances and K logits of xyz, then it."""
+        k = self.action_modes
+        return 4 if k == 1 else 7 * k + 1
 
 
 class BasicBlock(nn.Module):
@@ -136,12 +156,25 @@ class BCPolicy(nn.Module):
         self.backbone = BACKBONES[cfg.backbone]()
         din = self.backbone.out_dim + (1 if cfg.use_gripper else 0)
         self.head = nn.Sequential(nn.Linear(din, cfg.hidden), nn.ReLU(), nn.Linear(cfg.hidden, cfg.hidden), nn.ReLU(),
-                                  nn.Linear(cfg.hidden, 4))
+                                  nn.Linear(cfg.hidden, cfg.head_outputs))
+        if cfg.action_modes > 1:
+            self._spread_modes()
         # Normaliser of the xyz targets, fitted on the training actions and saved with the weights.
         self.register_buffer("act_mean", torch.zeros(3))
         self.register_buffer("act_std", torch.ones(3))
         self.register_buffer("img_mean", torch.full((1, 3, 1, 1), 0.5))
         self.register_buffer("img_std", torch.full((1, 3, 1, 1), 0.25))
+
+    @torch.no_grad()
+    def _spread_modes(self) -> None:
+        # Modes that start together stay together: with every mean near 0 and unit variances,
+        # the nearest mode takes all of the data, the others' weights go to 0, and nothing
+        # pulls them apart again (a toy of two directions collapsed to standing still in 5 of
+        # 6 seeds). So the means start spread over the normalised actions' range, N(0, 1), and
+        # the variances at 1/4 (ELU(x) + 1 = e^x for x < 0).
+        k, last = self.cfg.action_modes, self.head[-1]
+        last.bias[:3 * k].normal_()
+        last.bias[3 * k:6 * k].fill_(math.log(0.25))
 
     def set_normalizer(self, actions_xyz: torch.Tensor, images: torch.Tensor | None = None,
                        imagenet: bool = False) -> None:
@@ -157,7 +190,8 @@ class BCPolicy(nn.Module):
             self.img_std.copy_(images.std((0, 2, 3), keepdim=True).clamp_min(1e-3))
 
     def forward(self, x: torch.Tensor, gripper: torch.Tensor | None = None) -> torch.Tensor:
-        """x: (B, 3, H, W) in [0, 1]; gripper: (B, 1). Returns raw (B, 4): normalised xyz, gripper logit."""
+        """x: (B, 3, H, W) in [0, 1]; gripper: (B, 1). Returns raw (B, head_outputs): normalised xyz (or its mixture's
+        parameters), then the gripper logit last."""
         f = self.backbone((x - self.img_mean) / self.img_std).to(self.head[0].weight.dtype)  # back from bf16
         if self.cfg.use_gripper:
             if gripper is None:
@@ -166,10 +200,32 @@ class BCPolicy(nn.Module):
         with fp32_head():
             return self.head(f)
 
+    def xyz_mixture(self, raw: torch.Tensor) -> D.MixtureSameFamily:
+        """The mixture over normalised xyz of raw outputs (B, 7K + 1), for ``action_modes`` K >= 2."""
+        k = self.cfg.action_modes
+        if k == 1:
+            raise ValueError("a policy with action_modes=1 predicts xyz itself, not a mixture")
+        B = raw.shape[0]
+        means = raw[:, :3 * k].view(B, k, 3)
+        var = elu_variance(raw[:, 3 * k:6 * k], self.cfg.var_floor).view(B, k, 3)
+        return make_mixture(means, var, raw[:, 6 * k:7 * k])
+
+    def xyz(self, raw: torch.Tensor) -> torch.Tensor:
+        """Raw outputs -> the normalised xyz acted on (B, 3): the head's, or the mean of the most probable mode.
+
+        The mode, not the mixture's mean: the mean of two ways round the object is the way
+        through it, which is what an MSE head learns.
+        """
+        if self.cfg.action_modes == 1:
+            return raw[:, :3]
+        mix = self.xyz_mixture(raw)
+        best = mix.mixture_distribution.logits.argmax(-1)  # (B,)
+        return mix.component_distribution.mean[torch.arange(raw.shape[0]), best]  # (B, 3)
+
     def to_action(self, raw: torch.Tensor) -> torch.Tensor:
-        """Raw outputs (B, 4) -> env actions (B, 4): xyz in metres, gripper probability."""
-        xyz = raw[:, :3] * self.act_std + self.act_mean
-        return torch.cat([xyz, torch.sigmoid(raw[:, 3:4])], 1)
+        """Raw outputs (B, head_outputs) -> env actions (B, 4): xyz in metres, gripper probability."""
+        xyz = self.xyz(raw) * self.act_std + self.act_mean
+        return torch.cat([xyz, torch.sigmoid(raw[:, -1:])], 1)
 
     @torch.no_grad()
     def predict(self, images, gripper=None) -> torch.Tensor:
@@ -180,13 +236,19 @@ class BCPolicy(nn.Module):
 
 def bc_loss(policy: BCPolicy, raw: torch.Tensor, actions: torch.Tensor, xyz_weight: float, gripper_weight: float,
             gripper_loss: Literal["bce", "mse"] = "bce") -> tuple[torch.Tensor, dict[str, float]]:
-    """MSE on normalised xyz plus BCE (or MSE) on the gripper bit, both averaged over the batch."""
+    """MSE on normalised xyz (the NLL of the mixture, with ``action_modes`` >= 2) plus BCE (or MSE) on the gripper
+    bit, all averaged over the batch. ``xyz_mse`` is logged for both heads: that of the xyz acted on."""
     target = (actions[:, :3] - policy.act_mean) / policy.act_std
-    l_xyz = F.mse_loss(raw[:, :3], target)
+    l_mse = F.mse_loss(policy.xyz(raw), target)
+    logs: dict[str, float] = {"xyz_mse": l_mse.item()}
+    l_xyz = l_mse
+    if policy.cfg.action_modes > 1:
+        l_xyz = -policy.xyz_mixture(raw).log_prob(target).mean()
+        logs["xyz_nll"] = l_xyz.item()
     g = actions[:, 3:4]
     if gripper_loss == "bce":
-        l_g = F.binary_cross_entropy_with_logits(raw[:, 3:4], g)
+        l_g = F.binary_cross_entropy_with_logits(raw[:, -1:], g)
     else:
-        l_g = F.mse_loss(torch.sigmoid(raw[:, 3:4]), g)
+        l_g = F.mse_loss(torch.sigmoid(raw[:, -1:]), g)
     loss = xyz_weight * l_xyz + gripper_weight * l_g
-    return loss, {"xyz_mse": l_xyz.item(), "gripper": l_g.item()}
+    return loss, {**logs, "gripper": l_g.item()}

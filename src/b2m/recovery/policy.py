@@ -14,8 +14,8 @@ import torch
 
 from b2m.envs import MAX_STEP
 from b2m.models.checkpoint import RunError, load_model, read_run_config
-from b2m.models.common import as_image_batch
-from b2m.models.density import DensityNet, gripper_context, make_mixture
+from b2m.models.common import as_image_batch, make_mixture
+from b2m.models.density import DensityNet, gripper_context
 from b2m.models.encoder import Encoder
 from b2m.models.policy import BCPolicy
 

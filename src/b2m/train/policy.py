@@ -32,7 +32,8 @@ def run(cfg: TrainPolicyConfig) -> dict[str, Any]:
     train, valid, size, task = split.train, split.valid, split.image_size, split.task
     ti, ta = shifted_pairs(train, cfg.shift_actions)
     vi, va = shifted_pairs(valid, cfg.shift_actions)
-    model = BCPolicy(PolicyConfig(image_size=size, backbone=cfg.backbone, use_gripper=cfg.use_gripper))
+    model = BCPolicy(PolicyConfig(image_size=size, backbone=cfg.backbone, use_gripper=cfg.use_gripper,
+                                  action_modes=cfg.action_modes))
     if pretrained is not None:
         model.backbone.load_state_dict(pretrained)
     sample = train.to_float(np.linspace(0, len(train.images) - 1, min(512, len(train.images))).astype(int))
@@ -49,7 +50,7 @@ def run(cfg: TrainPolicyConfig) -> dict[str, Any]:
         return bc_loss(model, model(x, g), a, cfg.xyz_weight, cfg.gripper_weight, cfg.gripper_loss)
 
     def evaluate():
-        logs: dict[str, float] = {"xyz_mse": 0.0, "gripper": 0.0}
+        logs: dict[str, float] = {}
         total = 0.0
         for s in range(0, len(vi), 512):
             i, j = vi[s:s + 512], va[s:s + 512]
@@ -57,8 +58,8 @@ def run(cfg: TrainPolicyConfig) -> dict[str, Any]:
                             cfg.xyz_weight, cfg.gripper_weight, cfg.gripper_loss)
             w = len(i) / len(vi)
             total += float(l) * w
-            for k in logs:
-                logs[k] += lg[k] * w
+            for k in lg:
+                logs[k] = logs.get(k, 0.0) + lg[k] * w
         return total, logs
 
     train_cfg = {**to_json_dict(cfg), "image_size": size, "task": task}
