@@ -13,3 +13,29 @@ train_density() {
       --hidden ${DENSITY_HIDDEN:-16} "$@" \
       2>&1 | tr '\r' '\n' | grep -a "^density:"
 }
+# bc_rows RESULTS TAG BC: per evaluation seed in EVAL_SEEDS (default "0 1 2"), the `failure_modes.py` rows named in
+# ROWS for the BC run BC under RESULTS/runs, 100 episodes each, outputs tagged TAG. Rows: after the authors' push,
+# bc (BC alone), paper (the paper's method) and debounced (`BC+R debounced`: tangent blend, persist 3, release 3),
+# via-density (debounced on density-pick-and-drop-via); after the other quadrant's push, q2-bc and q2-debounced; at
+# nominal, nominal-bc and nominal-debounced.
+bc_rows() {
+  local r=$1 tag=$2 bc=$3 s row
+  local deb=(--blend tangent --gate-persist 3 --gate-release 3)
+  fm() { .venv/bin/python benchmarks/failure_modes.py --results $r --tag $tag --policy $bc "$@" 2>&1 | tr '\r' '\n' \
+      | grep -a "^benchmarks/results\|^outcomes\|Error"; }
+  for s in ${EVAL_SEEDS:-0 1 2}; do
+    for row in $ROWS; do
+      case $row in
+        bc) fm --bc-only --condition perturbed --seed $s;;
+        paper) fm --condition perturbed --seed $s;;
+        debounced) fm "${deb[@]}" --condition perturbed --seed $s;;
+        via-density) fm "${deb[@]}" --density density-pick-and-drop-via --condition perturbed --seed $s;;
+        q2-bc) fm --bc-only --condition perturbed --quadrant 2 --seed $s;;
+        q2-debounced) fm "${deb[@]}" --condition perturbed --quadrant 2 --seed $s;;
+        nominal-bc) fm --bc-only --condition nominal --seed $s;;
+        nominal-debounced) fm "${deb[@]}" --condition nominal --seed $s;;
+        *) echo "bc_rows: unknown row $row" >&2; return 2;;
+      esac
+    done
+  done
+}

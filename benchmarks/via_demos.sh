@@ -22,7 +22,7 @@ set -euo pipefail
 R=${1:-results}; TAG=${2:-amd-avx2}; shift 2 || shift $# || true
 SEEDS=${*:-0 1}
 export MUJOCO_GL=egl
-PY=.venv/bin/python; B=.venv/bin/b2m; RUNS=$R/runs; DATA=$R/data/pick-and-drop-via6cm.hdf5
+B=.venv/bin/b2m; RUNS=$R/runs; DATA=$R/data/pick-and-drop-via6cm.hdf5
 source benchmarks/common.sh
 DATA_SEED=${DATA_SEED:-0}  # the folder's own collection seed: `b2m reproduce --seed 1` collected with 1
 ALL_ROWS="bc paper debounced via-density q2-bc q2-debounced nominal-bc nominal-debounced"
@@ -30,25 +30,9 @@ ROWS=${ROWS:-$ALL_ROWS}
 [ -f $DATA ] || $B collect demos --task pick-and-drop --via-radius 0.06 --seed $DATA_SEED --out $DATA 2>&1 \
     | tr '\r' '\n' | grep -a "^wrote"
 [[ " $ROWS " != *" via-density "* ]] || train_density $DATA $RUNS/encoder $RUNS/density-pick-and-drop-via --seed $DATA_SEED
-DEB=(--blend tangent --gate-persist 3 --gate-release 3)
-FM() { $PY benchmarks/failure_modes.py --results $R --tag $TAG-via "$@" 2>&1 | tr '\r' '\n' | grep -a "^benchmarks/results\|^outcomes\|Error"; }
 for b in $SEEDS; do
   bc=bc-pick-and-drop-via$([ $b = 0 ] || echo -s$b)
   [ -f $RUNS/$bc/model.safetensors ] || $B train policy --data $DATA --out $RUNS/$bc --seed $b --overwrite \
       2>&1 | tr '\r' '\n' | grep -a "^policy:"
-  for s in ${EVAL_SEEDS:-0 1 2}; do
-    for row in $ROWS; do
-      case $row in
-        bc) FM --policy $bc --bc-only --condition perturbed --seed $s;;
-        paper) FM --policy $bc --condition perturbed --seed $s;;
-        debounced) FM --policy $bc "${DEB[@]}" --condition perturbed --seed $s;;
-        via-density) FM --policy $bc "${DEB[@]}" --density density-pick-and-drop-via --condition perturbed --seed $s;;
-        q2-bc) FM --policy $bc --bc-only --condition perturbed --quadrant 2 --seed $s;;
-        q2-debounced) FM --policy $bc "${DEB[@]}" --condition perturbed --quadrant 2 --seed $s;;
-        nominal-bc) FM --policy $bc --bc-only --condition nominal --seed $s;;
-        nominal-debounced) FM --policy $bc "${DEB[@]}" --condition nominal --seed $s;;
-        *) echo "via_demos.sh: unknown row $row" >&2; exit 2;;
-      esac
-    done
-  done
+  bc_rows $R $TAG-via $bc
 done

@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# The BC's mixture head (`b2m train policy --action-modes K`, b2m's) against the paper's MSE head, on the same data,
+# training seeds and evaluation episodes.
+#   bash benchmarks/bc_modes.sh [results] [TAG] [DATA] [BC_SEEDS...]      (default: results amd-avx2 via 0)
+# DATA: `paper` (the folder's data/pick-and-drop.hdf5, the tables') or `via` (data/pick-and-drop-via6cm.hdf5, which
+# benchmarks/via_demos.sh collects). Per training seed it trains `bc-pick-and-drop[-via]-m<K>[-s<seed>]` with `b2m
+# train policy`'s defaults and --action-modes MODES (default 5), then runs `bc_rows` (benchmarks/common.sh) on it:
+# ROWS (default "bc paper debounced nominal-bc nominal-debounced") on EVAL_SEEDS (default "7 8 9", the seeds no
+# choice saw), 100 episodes each, tagged TAG. The MSE heads' cells are via_demos.sh's (and the tables') on the
+# same seeds, e.g. on the second model set:
+#   bash benchmarks/bc_modes.sh results-seed1 seed1-models-amd-avx2 via 1
+# Pool the outputs with `approach_side.py` or `failure_modes.py --pool` (docs/results.md, "A mixture head for the BC").
+set -euo pipefail
+R=${1:-results}; TAG=${2:-amd-avx2}; DATA_NAME=${3:-via}; shift 3 || shift $# || true
+SEEDS=${*:-0}
+export MUJOCO_GL=egl
+MODES=${MODES:-5}; RUNS=$R/runs
+case $DATA_NAME in
+  paper) DATA=$R/data/pick-and-drop.hdf5; STEM=bc-pick-and-drop;;
+  via) DATA=$R/data/pick-and-drop-via6cm.hdf5; STEM=bc-pick-and-drop-via;;
+  *) echo "bc_modes.sh: DATA must be paper or via, got $DATA_NAME" >&2; exit 2;;
+esac
+[ -f $DATA ] || { echo "bc_modes.sh: $DATA is missing (via: run benchmarks/via_demos.sh first)" >&2; exit 2; }
+source benchmarks/common.sh
+ROWS=${ROWS:-bc paper debounced nominal-bc nominal-debounced}; EVAL_SEEDS=${EVAL_SEEDS:-7 8 9}
+for b in $SEEDS; do
+  bc=$STEM-m$MODES$([ $b = 0 ] || echo -s$b)
+  [ -f $RUNS/$bc/model.safetensors ] || .venv/bin/b2m train policy --data $DATA --out $RUNS/$bc --seed $b \
+      --action-modes $MODES --overwrite 2>&1 | tr '\r' '\n' | grep -a "^policy:"
+  bc_rows $R $TAG $bc
+done
