@@ -9,6 +9,8 @@
 # choice saw), 100 episodes each, tagged TAG. The MSE heads' cells are via_demos.sh's (and the tables') on the
 # same seeds, e.g. on the second model set:
 #   bash benchmarks/bc_modes.sh results-seed1 seed1-models-amd-avx2 via 1
+# ACT_ON=mean evaluates a copy of each run, `<run>-mean`, that acts on the mixture's mean instead of its most probable
+# mode (the same weights; `PolicyConfig.act_on`).
 # Pool the outputs with `approach_side.py` or `failure_modes.py --pool` (docs/results.md, "A mixture head for the BC").
 set -euo pipefail
 R=${1:-results}; TAG=${2:-amd-avx2}; DATA_NAME=${3:-via}; shift 3 || shift $# || true
@@ -27,5 +29,12 @@ for b in $SEEDS; do
   bc=$STEM-m$MODES$([ $b = 0 ] || echo -s$b)
   [ -f $RUNS/$bc/model.safetensors ] || .venv/bin/b2m train policy --data $DATA --out $RUNS/$bc --seed $b \
       --action-modes $MODES --overwrite 2>&1 | tr '\r' '\n' | grep -a "^policy:"
+  if [ "${ACT_ON:-mode}" = mean ]; then  # the same weights, acting on the mixture's mean (PolicyConfig.act_on)
+    [ -d $RUNS/$bc-mean ] || { cp -r $RUNS/$bc $RUNS/$bc-mean && .venv/bin/python -c "
+import json, sys; from pathlib import Path; from b2m.models.checkpoint import write_json
+p = Path(sys.argv[1]) / 'config.json'; c = json.loads(p.read_text()); c['model']['act_on'] = 'mean'; write_json(p, c)
+" $RUNS/$bc-mean; }
+    bc=$bc-mean
+  fi
   bc_rows $R $TAG $bc
 done

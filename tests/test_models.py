@@ -373,6 +373,9 @@ def test_mixture_head_acts_on_its_most_probable_mode():
     assert torch.isclose(a[3], torch.tensor(0.5))  # the gripper logit is the last raw output
     mix = bc.xyz_mixture(raw)
     assert torch.allclose(mix.mean[0], 0.3 * means[0] + 0.7 * means[1])  # which the action is not
+    bc_mean = BCPolicy(PolicyConfig(action_modes=2, act_on="mean"))
+    bc_mean.load_state_dict(bc.state_dict())
+    assert torch.allclose(bc_mean.to_action(raw)[0, :3], mix.mean[0] * bc.act_std + bc.act_mean)  # unless asked
     assert torch.allclose(mix.mixture_distribution.probs[0], torch.tensor([0.3, 0.7]))
     with pytest.raises(ValueError, match="action_modes"):
         PolicyConfig(action_modes=0)

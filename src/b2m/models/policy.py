@@ -40,10 +40,15 @@ class PolicyConfig:
     normalised xyz (NLL), which acts on the mean of its most probable mode (b2m's)."""
     var_floor: float = 1e-3
     """Lower bound on each mode's variance, in normalised action units (action_modes >= 2 only)."""
+    act_on: Literal["mode", "mean"] = "mode"
+    """With action_modes >= 2: act on the mean of the most probable mode ('mode') or on the mixture's mean ('mean',
+    what an MSE head estimates; for ablations: docs/results.md, "A mixture head for the BC")."""
 
     def __post_init__(self) -> None:
         if self.action_modes < 1:
             raise ValueError(f"action_modes must be >= 1 (1: the paper's MSE head), got {self.action_modes}")
+        if self.act_on not in ("mode", "mean"):
+            raise ValueError(f"act_on must be 'mode' or 'mean', got {self.act_on!r}")
 
     @property
     def head_outputs(self) -> int:
@@ -211,7 +216,8 @@ class BCPolicy(nn.Module):
         return make_mixture(means, var, raw[:, 6 * k:7 * k])
 
     def xyz(self, raw: torch.Tensor) -> torch.Tensor:
-        """Raw outputs -> the normalised xyz acted on (B, 3): the head's, or the mean of the most probable mode.
+        """Raw outputs -> the normalised xyz acted on (B, 3): the head's, or the mean of the most probable mode (or,
+        with ``act_on="mean"``, the mixture's mean).
 
         The mode, not the mixture's mean: the mean of two ways round the object is the way
         through it, which is what an MSE head learns.
@@ -219,6 +225,8 @@ class BCPolicy(nn.Module):
         if self.cfg.action_modes == 1:
             return raw[:, :3]
         mix = self.xyz_mixture(raw)
+        if self.cfg.act_on == "mean":
+            return mix.mean
         best = mix.mixture_distribution.logits.argmax(-1)  # (B,)
         return mix.component_distribution.mean[torch.arange(raw.shape[0]), best]  # (B, 3)
 
