@@ -276,9 +276,10 @@ class TrainPolicyConfig:
     lr: float = 3e-4
     """Adam learning rate."""
     action_modes: int = 1
-    """Modes of the xyz head: 1, the paper's (one action, MSE); K >= 2, a mixture of K Gaussians trained on its NLL
-    that acts on its most probable mode (b2m's; for demonstrations that leave one image in several directions, e.g.
-    `b2m collect demos --via-radius`; docs/results.md, "A mixture head for the BC")."""
+    """Modes of the xyz head: 1, the paper's (one action, MSE; the default); K >= 2, a mixture of K Gaussians trained
+    on its NLL that acts on its most probable mode (b2m's, for demonstrations that leave one image in several
+    directions). K = 5 dropped 51-55 nominal points below the MSE head, on the paper's and on `--via-radius`
+    demonstrations (docs/results.md, "Beyond the paper: a mixture head for the BC")."""
     xyz_weight: float = 1.0
     """Weight of the MSE on normalised xyz (of the NLL, with --action-modes >= 2)."""
     gripper_weight: float = 1.0
