@@ -9,6 +9,8 @@
 # choice saw), 100 episodes each, tagged TAG. The MSE heads' cells are via_demos.sh's (and the tables') on the
 # same seeds, e.g. on the second model set:
 #   bash benchmarks/bc_modes.sh results-seed1 seed1-models-amd-avx2 via 1
+# BC_FLAGS adds `b2m train policy` flags, and RUN_SUFFIX names those runs, e.g.
+#   BC_FLAGS="--xyz-weight 0.25" RUN_SUFFIX=-x0.25 ROWS="nominal-bc bc" bash benchmarks/bc_modes.sh results-seed1 seed1-models-amd-avx2 paper 1
 # ACT_ON=mean evaluates a copy of each run, `<run>-mean`, that acts on the mixture's mean instead of its most probable
 # mode (the same weights; `PolicyConfig.act_on`).
 # Pool the outputs with `approach_side.py` or `failure_modes.py --pool` (docs/results.md, "A mixture head for the BC").
@@ -26,9 +28,9 @@ esac
 source benchmarks/common.sh
 ROWS=${ROWS:-bc paper debounced nominal-bc nominal-debounced}; EVAL_SEEDS=${EVAL_SEEDS:-7 8 9}
 for b in $SEEDS; do
-  bc=$STEM-m$MODES$([ $b = 0 ] || echo -s$b)
+  bc=$STEM-m$MODES${RUN_SUFFIX:-}$([ $b = 0 ] || echo -s$b)
   [ -f $RUNS/$bc/model.safetensors ] || .venv/bin/b2m train policy --data $DATA --out $RUNS/$bc --seed $b \
-      --action-modes $MODES --overwrite 2>&1 | tr '\r' '\n' | grep -a "^policy:"
+      --action-modes $MODES ${BC_FLAGS:-} --overwrite 2>&1 | tr '\r' '\n' | grep -a "^policy:"
   if [ "${ACT_ON:-mode}" = mean ]; then  # the same weights, acting on the mixture's mean (PolicyConfig.act_on)
     [ -d $RUNS/$bc-mean ] || { cp -r $RUNS/$bc $RUNS/$bc-mean && .venv/bin/python -c "
 import json, sys; from pathlib import Path; from b2m.models.checkpoint import write_json
