@@ -15,10 +15,9 @@ from pathlib import Path
 from typing import Literal
 
 import torch
+from torch import distributions as D
 from torch import nn
 from torch.nn import functional as F
-
-from torch import distributions as D
 
 from b2m.models.common import as_image_batch, elu_variance, fp32_head, make_mixture
 
@@ -220,7 +219,8 @@ class BCPolicy(nn.Module):
         with ``act_on="mean"``, the mixture's mean).
 
         The mode, not the mixture's mean: the mean of two ways round the object is the way
-        through it, which is what an MSE head learns.
+        through it, which is what an MSE head learns. (Measured on b2m's data, both are far
+        worse than the MSE head itself: docs/results.md, "A mixture head for the BC".)
         """
         if self.cfg.action_modes == 1:
             return raw[:, :3]
