@@ -12,7 +12,8 @@ p(close) over the held-out demonstrations' close moments. For each BC run under
 (`b2m.train.policy.calibrate_gripper`, on the run's own valid episodes and action shift),
 then evaluates pick-and-drop with it (`--gripper-threshold`, and `--release-threshold` the
 run's own calibrated one, which `--gripper-threshold` alone would replace): BC alone at nominal, and BC+R (the run's encoder and density, the paper's
-linear blend) at nominal and under the authors' perturbation, 100 episodes per cell and
+linear blend) at nominal and under the authors' perturbation (``--cells`` picks; "BC perturbed" adds BC alone
+under it), 100 episodes per cell and
 evaluation seed. Pick the quantile on seeds disjoint from the tables' (0) and the pooled
 rows' (0-2). Writes one eval JSON per cell under <results>/close-quantile/ and a table in
 ``benchmarks/results/close-quantile.{json,md}``.
@@ -22,7 +23,8 @@ default 0.02: the quantile of p(close) over held-out carrying frames, below whic
 gripper opens), and ``--sweep open`` the floor under it (``--release-open-quantile``: the
 quantile of p(close) at held-out release moments), each with the run's own other quantiles;
 their cells go to <results>/{release,open}-quantile/ and their tables to
-``benchmarks/results/{release,open}-quantile.{json,md}`` unless ``--out`` is given.
+``benchmarks/results/{release,open}-quantile.{json,md}`` unless ``--out`` is given. ``--thresholds-only``
+evaluates nothing and prints the thresholds each quantile gives each run.
 """
 
 from __future__ import annotations
@@ -39,7 +41,8 @@ from b2m.evaluate.rollout import EvalPool, evaluate, wilson
 from b2m.models.checkpoint import load_model, write_json, write_text
 from b2m.train.policy import calibrate_gripper, shifted_pairs
 
-CELLS = {"BC nominal": ("nominal", False), "BC+R nominal": ("nominal", True), "BC+R perturbed": ("perturbed", True)}
+CELLS = {"BC nominal": ("nominal", False), "BC+R nominal": ("nominal", True), "BC+R perturbed": ("perturbed", True),
+         "BC perturbed": ("perturbed", False)}
 
 
 SWEPT = dict(zip(("close", "release", "open"), GRIPPER_QUANTILES))  # --sweep name: the quantile it sweeps
@@ -70,13 +73,21 @@ def main() -> None:
     p.add_argument("--policies", nargs="+", default=["bc-pick-and-drop"], help="pick-and-drop BC runs under <results>/runs")
     p.add_argument("--quantiles", type=float, nargs="+", default=[0.25, 0.1, 0.05])
     p.add_argument("--seeds", type=int, nargs="+", default=[3, 4], help="evaluation seeds")
-    p.add_argument("--cells", nargs="+", default=list(CELLS), choices=list(CELLS))
+    p.add_argument("--cells", nargs="+", default=list(CELLS)[:3], choices=list(CELLS),
+                   help="default: the first three (BC alone perturbed only when asked)")
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--sweep", default="close", choices=list(SWEPT),
                    help="which quantile to sweep: --gripper-quantile, --release-quantile or --release-open-quantile")
     p.add_argument("--out", type=Path, default=None, help="default: benchmarks/results/<sweep>-quantile")
+    p.add_argument("--thresholds-only", action="store_true",
+                   help="evaluate nothing: print each run's (close, release) thresholds at each quantile")
     a = p.parse_args()
+    if a.thresholds_only:
+        for name in a.policies:
+            for q, (t, release) in thresholds(a.results / "runs" / name, a.quantiles, a.sweep).items():
+                print(f"{a.results}/runs/{name} {a.sweep} q={q:g}: close {t:.3f}, release {release:.3f}")
+        return
     a.out = a.out or Path(f"benchmarks/results/{a.sweep}-quantile")
     runs, out_dir = a.results / "runs", a.results / f"{a.sweep}-quantile"
     rec = {"encoder": runs / "encoder", "density": runs / "density-pick-and-drop"}
