@@ -173,8 +173,8 @@ class BCPolicy(nn.Module):
     def _spread_modes(self) -> None:
         # Modes that start together stay together: with every mean near 0 and unit variances,
         # the nearest mode takes all of the data, the others' weights go to 0, and nothing
-        # pulls them apart again (a toy of two directions collapsed to standing still in 5 of
-        # 6 seeds). So the means start spread over the normalised actions' range, N(0, 1), and
+        # pulls them apart again (the two-direction toy of tests/test_models.py mostly stood
+        # still that way). So the means start spread over the normalised actions' range, N(0, 1), and
         # the variances at 1/4 (ELU(x) + 1 = e^x for x < 0).
         k, last = self.cfg.action_modes, self.head[-1]
         last.bias[:3 * k].normal_()
