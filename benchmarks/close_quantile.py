@@ -111,7 +111,7 @@ def main() -> None:
                                  "successes": k, "episodes": n, "rate": k / n, "ci95": [lo, hi]})
                     print(f"{name} {a.sweep} q={q:g} (close {t:.3f}, release {release:.3f}) {cell}: "
                           f"{100 * k / n:.1f}% [{100 * lo:.0f}, {100 * hi:.0f}]", flush=True)
-    write_json(a.out.with_suffix(".json"), {"sweep": a.sweep, "seeds": a.seeds, "episodes_per_seed": a.episodes, "rows": rows})
+    write_json(Path(f"{a.out}.json"), {"sweep": a.sweep, "seeds": a.seeds, "episodes_per_seed": a.episodes, "rows": rows})
     lines = [f"| BC run | {a.sweep} quantile (close / release threshold) | {' | '.join(a.cells)} |", "|---|---|" + "---|" * len(a.cells)]
     for name in a.policies:
         for q in a.quantiles:
@@ -120,7 +120,7 @@ def main() -> None:
             lines.append(f"| {name} | {q:g} ({rs[0]['threshold']:.3f} / {rs[0]['release_threshold']:.3f}) | "
                          f"{' | '.join(cells)} |")
     text = f"Drop %, pooled over evaluation seeds {a.seeds}, {a.episodes} episodes each\n\n" + "\n".join(lines) + "\n"
-    write_text(a.out.with_suffix(".md"), text)
+    write_text(Path(f"{a.out}.md"), text)
     print(text)
 
 
