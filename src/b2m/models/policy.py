@@ -224,11 +224,15 @@ class BCPolicy(nn.Module):
         """
         if self.cfg.action_modes == 1:
             return raw[:, :3]
-        mix = self.xyz_mixture(raw)
+        return self.acted_xyz(self.xyz_mixture(raw))
+
+    def acted_xyz(self, mix: D.MixtureSameFamily) -> torch.Tensor:
+        """The normalised xyz (B, 3) a mixture head acts on: its most probable mode's mean, or with
+        ``act_on="mean"`` the mixture's mean."""
         if self.cfg.act_on == "mean":
             return mix.mean
         best = mix.mixture_distribution.logits.argmax(-1)  # (B,)
-        return mix.component_distribution.mean[torch.arange(raw.shape[0]), best]  # (B, 3)
+        return mix.component_distribution.mean[torch.arange(len(best)), best]  # (B, 3)
 
     def to_action(self, raw: torch.Tensor) -> torch.Tensor:
         """Raw outputs (B, head_outputs) -> env actions (B, 4): xyz in metres, gripper probability."""
@@ -247,12 +251,13 @@ def bc_loss(policy: BCPolicy, raw: torch.Tensor, actions: torch.Tensor, xyz_weig
     """MSE on normalised xyz (the NLL of the mixture, with ``action_modes`` >= 2) plus BCE (or MSE) on the gripper
     bit, all averaged over the batch. ``xyz_mse`` is logged for both heads: that of the xyz acted on."""
     target = (actions[:, :3] - policy.act_mean) / policy.act_std
-    l_mse = F.mse_loss(policy.xyz(raw), target)
-    logs: dict[str, float] = {"xyz_mse": l_mse.item()}
-    l_xyz = l_mse
-    if policy.cfg.action_modes > 1:
-        l_xyz = -policy.xyz_mixture(raw).log_prob(target).mean()
-        logs["xyz_nll"] = l_xyz.item()
+    if policy.cfg.action_modes == 1:
+        l_xyz = F.mse_loss(raw[:, :3], target)
+        logs: dict[str, float] = {"xyz_mse": l_xyz.item()}
+    else:
+        mix = policy.xyz_mixture(raw)  # built once: the NLL and the logged error of the xyz acted on
+        l_xyz = -mix.log_prob(target).mean()
+        logs = {"xyz_mse": F.mse_loss(policy.acted_xyz(mix), target).item(), "xyz_nll": l_xyz.item()}
     g = actions[:, 3:4]
     if gripper_loss == "bce":
         l_g = F.binary_cross_entropy_with_logits(raw[:, -1:], g)
